@@ -1,0 +1,50 @@
+# gaitweb: `make demo` sets up and runs the demo study; `make test` sets up and runs the tests.
+SHELL := /bin/bash
+VENV ?= .venv
+PY := $(VENV)/bin/python
+PIP := $(VENV)/bin/pip
+APT_PACKAGES := libegl1 libgl1 libgles2 libosmesa6 libglx-mesa0 libegl-mesa0 libgbm1 \
+    chromium chromium-driver postgresql ffmpeg
+STAMP := $(VENV)/.installed
+
+.PHONY: setup system-packages demo test lint reliability bench clean
+
+setup: system-packages $(STAMP)
+
+# Install the Debian packages that are missing (EGL/Mesa for offscreen rendering, Chromium for
+# browser tests, PostgreSQL for database tests, ffmpeg for ffprobe). Quick when all are present.
+system-packages:
+	@missing=""; for p in $(APT_PACKAGES); do \
+	  dpkg-query -W -f='$${Status}' $$p 2>/dev/null | grep -q "install ok installed" || missing="$$missing $$p"; \
+	done; \
+	if [ -n "$$missing" ]; then \
+	  echo "apt-get install:$$missing"; \
+	  SUDO=""; [ "$$(id -u)" != 0 ] && SUDO=sudo; \
+	  $$SUDO apt-get update -qq && DEBIAN_FRONTEND=noninteractive $$SUDO apt-get install -y -qq --no-install-recommends $$missing; \
+	fi
+
+$(STAMP): pyproject.toml
+	@command -v python3 >/dev/null || { apt-get update -qq && apt-get install -y -qq python3 python3-venv python3-pip; }
+	test -x $(PY) || python3 -m venv $(VENV)
+	$(PIP) install -q --upgrade pip
+	$(PIP) install -q -e '.[test]'
+	touch $(STAMP)
+
+demo: setup
+	$(VENV)/bin/gaitweb demo
+
+test: setup
+	$(VENV)/bin/ruff check .
+	$(VENV)/bin/python -m pytest -n 2 --dist loadgroup
+
+lint: setup
+	$(VENV)/bin/ruff check .
+
+reliability: setup
+	$(VENV)/bin/python -m bench.reliability
+
+bench: setup
+	for b in motion analysis synthesis render serve; do $(VENV)/bin/python bench/$$b.py; done
+
+clean:
+	rm -rf $(VENV) .pytest_cache gaitweb-demo

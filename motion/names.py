@@ -1,0 +1,112 @@
+"""Canonical humanoid joint vocabulary and the alias table for names that real files use.
+
+Names are matched after normalization: any ``namespace:`` prefix is dropped (``mixamorig:LeftUpLeg``),
+case is ignored, and ``-``, ``_``, spaces and dots are removed (``Hip-Left`` == ``hipleft``).
+"""
+
+from __future__ import annotations
+
+import re
+
+CANONICAL_JOINTS: tuple[str, ...] = (
+    "pelvis", "spine", "chest", "neck", "head",
+    "left_hip", "left_knee", "left_ankle", "left_toe",
+    "right_hip", "right_knee", "right_ankle", "right_toe",
+    "left_clavicle", "left_shoulder", "left_elbow", "left_wrist", "left_hand",
+    "right_clavicle", "right_shoulder", "right_elbow", "right_wrist", "right_hand",
+)
+
+# Names whose meaning is the same on both sides; written with {S} = Left/Right, {s} = l/r, {X} = L/R.
+_SIDED_ALIASES: dict[str, tuple[str, ...]] = {
+    "hip": ("{S}UpLeg", "{S}Hip", "{S}Thigh", "{s}femur", "Hip{S}", "{S}UpperLeg", "{S}_Hip", "{X}Thigh",
+            "{S}Femur", "Thigh{S}", "UpperLeg{S}", "{s}_hip", "{X}_Thigh", "{S}LegUpper"),
+    "knee": ("{S}Leg", "{S}Knee", "{s}tibia", "Knee{S}", "{S}Shin", "{S}LowerLeg", "{S}Calf", "{X}Calf",
+             "{s}_knee", "Shin{S}", "{S}LegLower"),
+    "ankle": ("{S}Foot", "{S}Ankle", "{s}foot", "Ankle{S}", "{s}_ankle", "{X}Foot"),
+    "toe": ("{S}ToeBase", "{S}Toe", "{s}toes", "Foot{S}", "{S}Toes", "{S}Toe_End", "{s}_toe", "{S}Ball",
+            "{X}Toe0", "{S}ToeBase_End"),
+    "clavicle": ("{S}Shoulder_Clavicle", "{S}Clavicle", "{S}Collar", "{s}clavicle", "ShoulderClavicle{S}",
+                 "{X}Clavicle", "{s}_collar", "{s}_clavicle"),
+    "shoulder": ("{S}Arm", "{S}UpperArm", "{s}humerus", "Shoulder{S}", "{S}ArmUpper", "{X}UpperArm",
+                 "{s}_shoulder", "UpperArm{S}"),
+    "elbow": ("{S}ForeArm", "{S}Elbow", "{s}radius", "Elbow{S}", "{S}LowerArm", "{S}ArmLower", "{X}Forearm",
+              "{s}_elbow", "ForeArm{S}", "LowerArm{S}"),
+    "wrist": ("{s}wrist", "Wrist{S}", "{S}Wrist", "{s}_wrist"),
+    "hand": ("{S}Hand", "{s}hand", "Hand{S}", "{S}Palm", "{s}_hand"),
+}
+
+_CENTRAL_ALIASES: dict[str, tuple[str, ...]] = {
+    "pelvis": ("Hips", "Hip", "Pelvis", "root", "HipCenter", "SpineBase", "Hips_JNT", "Root_Hips", "joint_Hips"),
+    "spine": ("Spine", "LowerBack", "Spine1", "SpineMid", "Abdomen", "Torso", "Waist", "spine_01"),
+    "chest": ("Chest", "UpperBack", "Spine2", "Chest2", "thorax", "SpineShoulder", "Spine3", "UpperChest",
+              "spine_02", "Chest1"),
+    "neck": ("Neck", "LowerNeck", "Neck1", "ShoulderCenter", "neck_01", "Neck2"),
+    "head": ("Head", "upperneck", "head_JNT"),
+}
+
+# When a file has several names that map to one canonical joint, the first listed wins.
+_PRIORITY: dict[str, tuple[str, ...]] = {
+    "spine": ("spine", "lowerback", "spine1", "spinemid", "abdomen", "torso", "waist", "spine01"),
+    "chest": ("chest", "spine2", "upperback", "thorax", "spineshoulder", "spine3", "chest2", "upperchest",
+              "spine02", "chest1"),
+    "neck": ("neck", "lowerneck", "neck1", "shouldercenter", "neck01", "neck2"),
+    "head": ("head", "upperneck", "headjnt"),
+    "pelvis": ("hips", "pelvis", "hip", "hipcenter", "spinebase", "root", "hipsjnt", "roothips", "jointhips"),
+}
+
+
+def normalize(name: str) -> str:
+    """Normalized spelling used for alias lookup (no namespace, lower case, no separators)."""
+    name = name.rsplit(":", 1)[-1]
+    name = re.sub(r"^joint_", "", name, flags=re.IGNORECASE)
+    return re.sub(r"[\s_\-.]", "", name).lower()
+
+
+def _build_alias_table() -> dict[str, str]:
+    table: dict[str, str] = {}
+    for canonical, names in _CENTRAL_ALIASES.items():
+        for n in names:
+            table.setdefault(normalize(n), canonical)
+    for part, patterns in _SIDED_ALIASES.items():
+        for side, s, x in (("left", "l", "L"), ("right", "r", "R")):
+            for pattern in patterns:
+                spelled = pattern.format(S=side.capitalize(), s=s, X=x)
+                table.setdefault(normalize(spelled), f"{side}_{part}")
+    for c in CANONICAL_JOINTS:
+        table[normalize(c)] = c
+    return table
+
+
+ALIASES: dict[str, str] = _build_alias_table()
+
+
+def canonical_name(name: str) -> str | None:
+    """The canonical joint a file's joint name stands for, or None for joints outside the vocabulary."""
+    return ALIASES.get(normalize(name))
+
+
+def priority(name: str) -> int:
+    """Rank among names that map to the same canonical joint (lower wins)."""
+    canonical = canonical_name(name)
+    order = _PRIORITY.get(canonical or "", ())
+    n = normalize(name)
+    return order.index(n) if n in order else len(order)
+
+
+def mirror_name(name: str) -> str:
+    """The joint name of the other side (LeftArm ↔ RightArm, lfemur ↔ rfemur, HipLeft ↔ HipRight)."""
+    swaps = ((r"Left", "Right"), (r"left", "right"), (r"LEFT", "RIGHT"))
+    for a, b in swaps:
+        if a in name:
+            return name.replace(a, b)
+        if b in name:
+            return name.replace(b, a)
+    canonical = canonical_name(name)
+    if canonical and canonical.startswith(("left_", "right_")):
+        # single-letter prefixes used by ASF (lfemur) and others (L_Thigh)
+        m = re.match(r"^([A-Za-z0-9]*:)?([lLrR])([_A-Z]?.*)$", name)
+        if m:
+            prefix, letter, rest = m.group(1) or "", m.group(2), m.group(3)
+            other = {"l": "r", "r": "l", "L": "R", "R": "L"}[letter]
+            return f"{prefix}{other}{rest}"
+    return name

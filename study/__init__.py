@@ -1,0 +1,1 @@
+"""The study web app (Flask) and the `gaitweb` command."""

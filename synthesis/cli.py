@@ -1,0 +1,7 @@
+"""Command-line commands of the synthesis wing (gathered into `gaitweb` by study/cli.py)."""
+
+from __future__ import annotations
+
+import click
+
+commands: list[click.Command] = []
