@@ -222,9 +222,9 @@ class Motion:
                          positions=cut(self.positions), local_translations=cut(self.local_translations),
                          tracking=cut(self.tracking))
 
-    def transformed(self, rotation: Rotation, translation: np.ndarray = np.zeros(3)) -> Motion:
+    def transformed(self, rotation: Rotation, translation: np.ndarray | None = None) -> Motion:
         """The motion with the world rotated by ``rotation`` then moved by ``translation``."""
-        translation = np.asarray(translation, dtype=np.float64)
+        translation = np.zeros(3) if translation is None else np.asarray(translation, dtype=np.float64)
         if self.positions is not None:
             shape = self.positions.shape
             pos = rotation.apply(self.positions.reshape(-1, 3)).reshape(shape) + translation
