@@ -1,0 +1,170 @@
+"""The paper's 24-number descriptor: known sinusoids recovered, canonical fits, invariances, mirror."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from scipy.spatial.transform import Rotation
+
+from analysis.descriptor import (
+    DESCRIPTOR_NAMES,
+    DescriptorError,
+    SimpleCycle,
+    describe,
+    describe_cycles,
+    fit_sinusoids,
+    mean_descriptor,
+    sinusoid,
+    wrap_angle,
+)
+from motion.motion import Motion
+from motion.skeleton import Skeleton
+
+PERIOD_S = 1.1
+FPS = 120.0
+TOE_OFF_S = 0.3            # first left toe-off
+HIP = {"left": (0.35, 0.4, -0.05), "right": (0.30, 0.4 + np.pi, -0.03)}      # (A, φ, c) of θ about X
+ARM = {"left": (0.25, -2.0, 0.05), "right": (0.20, 1.1, 0.08)}
+
+_JOINTS = [
+    ("pelvis", -1, (0, 0.95, 0)), ("spine", 0, (0, 0.2, 0)), ("chest", 1, (0, 0.25, 0)),
+    ("left_hip", 0, (0.1, -0.05, 0)), ("left_knee", 3, (0, -0.45, 0)), ("left_ankle", 4, (0, -0.45, 0)),
+    ("right_hip", 0, (-0.1, -0.05, 0)), ("right_knee", 6, (0, -0.45, 0)), ("right_ankle", 7, (0, -0.45, 0)),
+    ("left_shoulder", 2, (0.18, 0.1, 0)), ("left_elbow", 9, (0, -0.3, 0)), ("left_wrist", 10, (0, -0.25, 0)),
+    ("left_hand", 11, (0, -0.08, 0)),
+    ("right_shoulder", 2, (-0.18, 0.1, 0)), ("right_elbow", 13, (0, -0.3, 0)), ("right_wrist", 14, (0, -0.25, 0)),
+    ("right_hand", 15, (0, -0.08, 0)),
+]
+
+
+def _wave(params: tuple[float, float, float], t: np.ndarray) -> np.ndarray:
+    amp, phase, offset = params
+    return amp * np.sin(2 * np.pi * (t - TOE_OFF_S) / PERIOD_S + phase) + offset
+
+
+def synthetic_walk(duration_s: float = 6.0, fps: float = FPS, speed: float = 1.3) -> Motion:
+    """A rotational walker whose hip and forearm angles are exact sinusoids (θ about X; the measured
+    angle against the forward direction is π/2 + θ for the thigh and π/2 + θ_shoulder + θ_elbow)."""
+    names, parents, offsets = zip(*_JOINTS, strict=True)
+    skeleton = Skeleton(list(names), np.array(parents), np.array(offsets, dtype=float))
+    t = np.arange(int(duration_s * fps)) / fps
+    rot = np.tile([0.0, 0.0, 0.0, 1.0], (len(t), len(names), 1))
+    for side in ("left", "right"):
+        rot[:, names.index(f"{side}_hip")] = Rotation.from_euler("x", _wave(HIP[side], t)[:, None]).as_quat()
+        rot[:, names.index(f"{side}_shoulder")] = Rotation.from_euler("x", (_wave(ARM[side], t) - 0.3)[:, None]).as_quat()
+        rot[:, names.index(f"{side}_elbow")] = Rotation.from_euler("x", np.full((len(t), 1), 0.3)).as_quat()
+    bob = 0.02 * np.sin(4 * np.pi * t / PERIOD_S)
+    sway = speed * (1 + 0.08 * np.sin(4 * np.pi * (t - TOE_OFF_S) / PERIOD_S))
+    z = np.concatenate([[0.0], np.cumsum(sway[1:]) / fps])
+    root = np.column_stack([np.zeros_like(t), 0.95 + bob, z])
+    return Motion(skeleton, fps, rotations=rot, root_positions=root, source="synthetic walk")
+
+
+def left_cycles(motion: Motion, start_s: float = TOE_OFF_S, time_shift_s: float = 0.0) -> list[SimpleCycle]:
+    """The exact left toe-off to toe-off cycles of ``synthetic_walk`` (shifted by ``time_shift_s``)."""
+    first = start_s - time_shift_s
+    starts = first + PERIOD_S * np.arange(10)
+    return [SimpleCycle("left", s * motion.fps, (s + PERIOD_S) * motion.fps)
+            for s in starts if s >= 0 and (s + PERIOD_S) * motion.fps <= motion.n_frames - 1]
+
+
+def _column(name: str) -> int:
+    return DESCRIPTOR_NAMES.index(name)
+
+
+def test_names_are_the_papers_24_numbers():
+    assert len(DESCRIPTOR_NAMES) == 24 and len(set(DESCRIPTOR_NAMES)) == 24
+    assert DESCRIPTOR_NAMES[:3] == ("left_hip_amplitude", "left_hip_phase", "left_hip_offset")
+    assert DESCRIPTOR_NAMES[-1] == "root_speed_std_q4"
+
+
+def test_fit_recovers_a_known_sinusoid_and_is_canonical():
+    phase = np.arange(50) / 50
+    truth = np.array([[0.7, 2.5, -0.2], [0.3, -3.0, 1.0]])
+    fitted = fit_sinusoids(sinusoid(truth, phase), phase)
+    np.testing.assert_allclose(fitted, truth, atol=1e-12)
+    # the same curve written with a negative amplitude gives the canonical A >= 0 form
+    negative = sinusoid(np.array([[-0.7, 2.5 - np.pi, -0.2]]), phase)
+    np.testing.assert_allclose(fit_sinusoids(negative, phase), truth[:1], atol=1e-12)
+    assert wrap_angle(-np.pi) == np.pi and wrap_angle(3 * np.pi) == np.pi
+
+
+def test_descriptor_recovers_the_walkers_sinusoids():
+    walk = synthetic_walk()
+    cycles = left_cycles(walk)
+    per_cycle = describe_cycles(walk, cycles=cycles)
+    assert per_cycle.shape == (len(cycles), 24) and len(cycles) == 5
+    d = describe(walk, cycles=cycles)
+    for side in ("left", "right"):
+        amp, phase, offset = HIP[side]
+        assert d[_column(f"{side}_hip_amplitude")] == pytest.approx(amp, abs=1e-3)
+        assert wrap_angle(d[_column(f"{side}_hip_phase")] - phase) == pytest.approx(0, abs=1e-3)
+        assert d[_column(f"{side}_hip_offset")] == pytest.approx(np.pi / 2 + offset, abs=1e-3)
+        amp, phase, offset = ARM[side]
+        assert d[_column(f"{side}_forearm_amplitude")] == pytest.approx(amp, abs=1e-3)
+        assert wrap_angle(d[_column(f"{side}_forearm_phase")] - phase) == pytest.approx(0, abs=1e-3)
+        assert d[_column(f"{side}_forearm_offset")] == pytest.approx(np.pi / 2 + offset, abs=1e-3)
+    speed_means = d[[_column(f"root_speed_mean_q{q}") for q in range(1, 5)]]
+    np.testing.assert_allclose(speed_means, 1.3, atol=0.1)
+    assert np.all(d[[_column(f"root_speed_std_q{q}") for q in range(1, 5)]] > 0.01)
+    assert np.all(d[[_column(f"hand_distance_max_q{q}") for q in range(1, 5)]] > 0.36)
+
+
+def test_equal_gaits_shifted_in_time_or_space_give_equal_numbers():
+    walk = synthetic_walk()
+    d = describe(walk, cycles=left_cycles(walk))
+    shift = 37                                    # frames cut from the start
+    later = walk[shift:]
+    np.testing.assert_allclose(describe(later, cycles=left_cycles(later, time_shift_s=shift / FPS)), d,
+                               atol=1e-9)
+    moved = walk.transformed(Rotation.from_euler("y", 2.1), np.array([3.0, 0.0, -7.0]))
+    np.testing.assert_allclose(describe(moved, cycles=left_cycles(walk)), d, atol=1e-9)
+
+
+def test_mirrored_gait_swaps_left_and_right():
+    walk = synthetic_walk()
+    d = describe(walk, cycles=left_cycles(walk))
+    mirrored = walk.mirrored()
+    # the mirror's right foot is the original left foot, so its right-foot cycles are the same windows
+    right_cycles = [SimpleCycle("right", c.start_frame, c.end_frame) for c in left_cycles(walk)]
+    m = describe(mirrored, cycles=right_cycles, foot="right")
+    for part in ("amplitude", "phase", "offset"):
+        for limb in ("hip", "forearm"):
+            assert m[_column(f"left_{limb}_{part}")] == pytest.approx(d[_column(f"right_{limb}_{part}")], abs=1e-9)
+            assert m[_column(f"right_{limb}_{part}")] == pytest.approx(d[_column(f"left_{limb}_{part}")], abs=1e-9)
+    np.testing.assert_allclose(m[12:], d[12:], atol=1e-9)
+
+
+def test_position_only_sensor_version_gives_close_values():
+    walk = synthetic_walk()
+    d = describe(walk, cycles=left_cycles(walk))
+    sensor = walk.as_positions().resampled(30.0)
+    rng = np.random.default_rng(3)
+    noisy = sensor.copy(positions=sensor.positions + rng.normal(0, 0.003, sensor.positions.shape))
+    s = describe(noisy, cycles=left_cycles(noisy))
+    fits = [i for i, n in enumerate(DESCRIPTOR_NAMES) if n.split("_")[1] in ("hip", "forearm")]
+    phases = [i for i in fits if DESCRIPTOR_NAMES[i].endswith("phase")]
+    others = [i for i in fits if i not in phases]
+    np.testing.assert_allclose(s[others], d[others], atol=0.02)
+    assert np.all(np.abs(wrap_angle(s[phases] - d[phases])) < 0.05)
+    np.testing.assert_allclose(s[12:20], d[12:20], atol=0.03)        # hand distances and speed means
+
+
+def test_phase_mean_is_circular():
+    per_cycle = np.zeros((2, 24))
+    per_cycle[:, 1] = [np.pi - 0.1, -np.pi + 0.1]
+    assert abs(mean_descriptor(per_cycle)[1]) == pytest.approx(np.pi, abs=1e-9)
+
+
+def test_no_cycle_is_a_clear_error():
+    walk = synthetic_walk(duration_s=0.8)
+    with pytest.raises(DescriptorError, match="synthetic walk: no complete left-foot gait cycle"):
+        describe(walk, cycles=left_cycles(walk))
+
+
+def test_missing_joints_named():
+    walk = synthetic_walk()
+    keep = [i for i, n in enumerate(walk.skeleton.names) if "elbow" not in n and "wrist" not in n and "hand" not in n]
+    torso = Motion(walk.skeleton.subset(keep), FPS, positions=walk.world_positions()[:, keep], source="legs.bvh")
+    with pytest.raises(Exception, match="legs.bvh.*left_elbow"):
+        describe(torso, cycles=left_cycles(walk))
