@@ -28,7 +28,7 @@ _SIDED_ALIASES: dict[str, tuple[str, ...]] = {
     "clavicle": ("{S}Shoulder_Clavicle", "{S}Clavicle", "{S}Collar", "{s}clavicle", "ShoulderClavicle{S}",
                  "{X}Clavicle", "{s}_collar", "{s}_clavicle"),
     "shoulder": ("{S}Arm", "{S}UpperArm", "{s}humerus", "Shoulder{S}", "{S}ArmUpper", "{X}UpperArm",
-                 "{s}_shoulder", "UpperArm{S}"),
+                 "{s}_shoulder", "UpperArm{S}", "Should{X}"),
     "elbow": ("{S}ForeArm", "{S}Elbow", "{s}radius", "Elbow{S}", "{S}LowerArm", "{S}ArmLower", "{X}Forearm",
               "{s}_elbow", "ForeArm{S}", "LowerArm{S}"),
     "wrist": ("{s}wrist", "Wrist{S}", "{S}Wrist", "{s}_wrist"),
@@ -36,7 +36,8 @@ _SIDED_ALIASES: dict[str, tuple[str, ...]] = {
 }
 
 _CENTRAL_ALIASES: dict[str, tuple[str, ...]] = {
-    "pelvis": ("Hips", "Hip", "Pelvis", "root", "HipCenter", "SpineBase", "Hips_JNT", "Root_Hips", "joint_Hips"),
+    "pelvis": ("Hips", "Hip", "Pelvis", "root", "HipCenter", "SpineBase", "Hips_JNT", "Root_Hips", "joint_Hips",
+               "Hip-centro"),
     "spine": ("Spine", "LowerBack", "Spine1", "SpineMid", "Abdomen", "Torso", "Waist", "spine_01"),
     "chest": ("Chest", "UpperBack", "Spine2", "Chest2", "thorax", "SpineShoulder", "Spine3", "UpperChest",
               "spine_02", "Chest1"),
@@ -51,7 +52,8 @@ _PRIORITY: dict[str, tuple[str, ...]] = {
               "spine02", "chest1"),
     "neck": ("neck", "lowerneck", "neck1", "shouldercenter", "neck01", "neck2"),
     "head": ("head", "upperneck", "headjnt"),
-    "pelvis": ("hips", "pelvis", "hip", "hipcenter", "spinebase", "root", "hipsjnt", "roothips", "jointhips"),
+    "pelvis": ("hips", "pelvis", "hip", "hipcenter", "spinebase", "hipcentro", "root", "hipsjnt", "roothips",
+               "jointhips"),
 }
 
 
