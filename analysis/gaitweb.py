@@ -1,0 +1,449 @@
+"""The GaitWeb: who judged whose gait, and how (paper, section 5.1 and Figure 2).
+
+Vertices are gaits, one per subject (the study's participants are the gait database): attributes
+``subject``, ``gender``, ``motion`` (content hash or path; several joined by ";") and ``study`` (the
+studies the subject appears in, joined by ";"). A directed edge i → j is participant i's judgement of
+j's gait; edges are keyed by study, so the same pair judged in two studies gives two edges and the same
+subject across studies stays one vertex. Edge attributes, per question (suffix ``_q1`` / ``_q2``):
+``q1``/``q2`` (recoded 1–7), ``raw_q1``/``raw_q2`` (the screen value), ``own_side_q1``/…,
+``response_time_s_q1``/…, ``answered_at_q1``/… and every extra column of the input; plus ``study`` and
+``label`` (+1 dissimilar, −1 similar, absent = no label; the paper's rule on Q2).
+
+Every way in (tidy responses CSV, records from the study database, exported CSV/JSON/GraphML) goes
+through one table of answers (one row per participant, reference, study, question), validated once.
+The formats are documented in ``docs/responses-csv.md``.
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import os
+import tempfile
+from collections.abc import Iterable, Mapping, Sequence
+from datetime import date, datetime
+from pathlib import Path
+
+import networkx as nx
+import numpy as np
+import pandas as pd
+
+from motion.errors import GaitwebError
+
+from .recode import LabelRule, check_question, check_side, checked_levels, recode_series
+
+REQUIRED_COLUMNS = ("participant", "reference", "question", "response", "own_side")
+NODE_COLUMNS = ("gender", "reference_gender", "motion", "reference_motion")
+PER_ANSWER_FIXED = ("response", "own_side", "response_time_s", "answered_at")
+KNOWN_COLUMNS = (*REQUIRED_COLUMNS, "study", *NODE_COLUMNS, "response_time_s", "answered_at")
+DEFAULT_RULE = LabelRule()
+FORMAT_NAME = "gaitweb"
+FORMAT_VERSION = 1
+_EXPORT_SUFFIXES = (".csv", ".json", ".graphml")
+
+
+class ResponsesError(GaitwebError):
+    """Responses or a gait-web file are malformed; the message names the file, the line and the column."""
+
+
+def _answer_attr(field: str, question: str) -> str:
+    """Edge attribute holding ``field`` of the answer to ``question`` ("response" → "raw_q2")."""
+    suffix = question.lower()
+    return f"raw_{suffix}" if field == "response" else f"{field}_{suffix}"
+
+
+def _blank(value: object) -> bool:
+    """True for the many spellings of "no value" (None, NaN, NA, empty or blank text)."""
+    if value is None or value is pd.NA:
+        return True
+    if isinstance(value, float) and np.isnan(value):
+        return True
+    return isinstance(value, str) and not value.strip()
+
+
+def _scalar(value: object) -> object:
+    """A value as a plain str/int/float/bool (what CSV, JSON and GraphML all hold), None when blank."""
+    if _blank(value):
+        return None
+    if isinstance(value, np.generic):
+        value = value.item()
+    if isinstance(value, datetime | date):
+        return value.isoformat()
+    if isinstance(value, str):
+        return value.strip()
+    if isinstance(value, bool | int | float):
+        return value
+    return str(value)
+
+
+def _infer_column(values: pd.Series) -> pd.Series:
+    """Text column of an extra field → int or float values when every present value parses as such."""
+    values = values.map(lambda v: None if _blank(v) else v)
+    present = values[values.notna()]
+    if present.empty or not all(isinstance(v, str) for v in present):
+        return values
+    if pd.to_numeric(present, errors="coerce").isna().any():
+        return values
+    convert = int if present.str.fullmatch(r"[+-]?\d+").all() else float
+    return values.map(lambda v: None if v is None else convert(v))
+
+
+def _atomic_write(path: Path, write) -> None:
+    """Write through a temporary file in the same folder, so a failure leaves no half-written file."""
+    path = Path(path)
+    handle, temporary = tempfile.mkstemp(dir=path.parent if str(path.parent) else ".", suffix=path.suffix)
+    os.close(handle)
+    try:
+        write(temporary)
+        os.replace(temporary, path)
+    except BaseException:
+        Path(temporary).unlink(missing_ok=True)
+        raise
+
+
+class GaitWeb:
+    """A directed multigraph of gait judgements (``self.graph``, a networkx MultiDiGraph keyed by study)."""
+
+    def __init__(self, graph: nx.MultiDiGraph | None = None):
+        self.graph = graph if graph is not None else nx.MultiDiGraph()
+
+    # ------------------------------------------------------------------ building
+    @classmethod
+    def from_answers(cls, answers: pd.DataFrame, where: Sequence[str] | None = None, *,
+                     source: str = "answers", default_study: str = "study") -> GaitWeb:
+        """Build from a long table of answers (the tidy CSV's columns).
+
+        ``where`` names each row's origin for error messages ("file.csv:12"); ``source`` names the
+        whole input; answers without a study get ``default_study``.
+        """
+        table = answers.reset_index(drop=True).astype(object)
+        where = list(where) if where is not None else [f"{source}: row {i + 1}" for i in range(len(table))]
+        missing = [column for column in REQUIRED_COLUMNS if column not in table.columns]
+        if missing:
+            raise ResponsesError(f"{source}: missing column(s) {', '.join(map(repr, missing))} "
+                                 f"(required: {', '.join(REQUIRED_COLUMNS)})")
+        if table.empty:
+            raise ResponsesError(f"{source}: no answers")
+        table = table.map(_scalar)
+        for column in ("participant", "reference", "study"):
+            if column in table:
+                table[column] = table[column].map(lambda v: None if _blank(v) else str(v))
+        _require_present(table, ("participant", "reference", "question", "response", "own_side"), where)
+        if "study" not in table:
+            table["study"] = default_study
+        table["study"] = table["study"].fillna(default_study)
+        table["question"] = [check_question(q, w, "column 'question'")
+                             for q, w in zip(table["question"], where, strict=True)]
+        table["response"] = checked_levels(table["response"], "column 'response'", where)
+        table["own_side"] = [check_side(s, w, "column 'own_side'")
+                             for s, w in zip(table["own_side"], where, strict=True)]
+        table["recoded"] = recode_series(table["response"], table["own_side"]).to_numpy()
+        if "response_time_s" in table:
+            table["response_time_s"] = _checked_times(table["response_time_s"], where)
+        same = (table["participant"] == table["reference"]).to_numpy()
+        if same.any():
+            first = int(np.flatnonzero(same)[0])
+            raise ResponsesError(f"{where[first]}: participant {table['participant'][first]!r} judged their own "
+                                 "gait as the reference")
+        keys = ["participant", "reference", "study", "question"]
+        repeated = table.duplicated(keys, keep=False).to_numpy()
+        if repeated.any():
+            rows = np.flatnonzero(repeated)
+            first = table.iloc[rows[0]][keys].tolist()
+            again = next(r for r in rows[1:] if table.iloc[r][keys].tolist() == first)
+            raise ResponsesError(f"{where[again]}: a second answer of {first[0]!r} about {first[1]!r} for "
+                                 f"{first[3]} in study {first[2]!r} (first at {where[rows[0]]})")
+        extras = [c for c in table.columns if c not in KNOWN_COLUMNS and c != "recoded"]
+        for column in extras:
+            table[column] = _infer_column(table[column])
+        graph = nx.MultiDiGraph(format=FORMAT_NAME, format_version=FORMAT_VERSION)
+        _add_nodes(graph, table, where)
+        _add_edges(graph, table, extras)
+        return cls(graph)
+
+    @classmethod
+    def from_responses_csv(cls, path: str | os.PathLike) -> GaitWeb:
+        """Read a tidy responses CSV (one row per answer; see docs/responses-csv.md)."""
+        path = Path(path)
+        table = _read_csv(path)
+        where = [f"{path}:{line}" for line in range(2, len(table) + 2)]
+        return cls.from_answers(table, where, source=f"{path}:1", default_study=path.stem)
+
+    @classmethod
+    def from_records(cls, records: Iterable[Mapping[str, object]], study: str | None = None) -> GaitWeb:
+        """Build from answer records (mappings with the tidy CSV's keys), e.g. rows of the study database.
+
+        ``study`` fills records that carry no study of their own.
+        """
+        rows = [dict(record) for record in records]
+        table = pd.DataFrame(rows)
+        if study is not None:
+            table["study"] = table["study"].where(table["study"].notna(), study) if "study" in table else study
+        return cls.from_answers(table, [f"record {i + 1}" for i in range(len(rows))], source="records",
+                                default_study=study or "study")
+
+    @classmethod
+    def merge(cls, *webs: GaitWeb) -> GaitWeb:
+        """One web from several (e.g. studies): a subject stays one vertex, edges stay keyed by study.
+
+        The same answer present in two inputs is kept once; two different answers for the same
+        participant, reference, study and question are an error.
+        """
+        if not webs:
+            raise GaitwebError("merge: no gait-webs given")
+        answers = pd.concat([web.answers() for web in webs], ignore_index=True)
+        keys = ["participant", "reference", "study", "question"]
+        answers = answers.drop(columns="recoded").drop_duplicates()
+        clash = answers.duplicated(keys, keep=False)
+        if clash.any():
+            first = answers[clash].iloc[0]
+            raise ResponsesError(f"merge: two different answers of {first.participant!r} about "
+                                 f"{first.reference!r} for {first.question} in study {first.study!r}")
+        return cls.from_answers(answers, source="merge")
+
+    @classmethod
+    def read(cls, path: str | os.PathLike) -> GaitWeb:
+        """Read a responses CSV, an exported edge CSV, node-link JSON or GraphML (chosen by content)."""
+        path = Path(path)
+        if not path.is_file():
+            raise GaitwebError(f"{path}: no such file")
+        suffix = path.suffix.lower()
+        if suffix == ".json":
+            return cls._from_json(path)
+        if suffix in (".graphml", ".xml"):
+            return cls._from_graphml(path)
+        if suffix in (".csv", ".tsv", ".txt"):
+            header = _read_csv(path, nrows=0).columns
+            if "question" in header or "response" in header:
+                return cls.from_responses_csv(path)
+            return cls._from_edge_csv(path)
+        raise GaitwebError(f"{path}: unknown gait-web format {suffix!r} (use .csv, .json or .graphml)")
+
+    @classmethod
+    def read_many(cls, paths: Sequence[str | os.PathLike]) -> GaitWeb:
+        """Read and merge several files."""
+        webs = [cls.read(path) for path in paths]
+        return webs[0] if len(webs) == 1 else cls.merge(*webs)
+
+    @classmethod
+    def _from_graph(cls, graph: nx.MultiDiGraph, source: Path) -> GaitWeb:
+        """Rebuild (and re-validate) from a graph read from JSON or GraphML."""
+        rows, where = [], []
+        for participant, reference, key, data in graph.edges(keys=True, data=True):
+            for question in ("Q1", "Q2"):
+                if _answer_attr("response", question) not in data:
+                    continue
+                rows.append(_edge_answer(graph, participant, reference, key, data, question))
+                where.append(f"{source}: edge {participant}->{reference} ({data.get('study', key)}, {question})")
+        return cls.from_answers(pd.DataFrame(rows), where, source=str(source), default_study=source.stem)
+
+    @classmethod
+    def _from_json(cls, path: Path) -> GaitWeb:
+        try:
+            data = json.loads(path.read_text(encoding="utf-8"))
+            graph = nx.node_link_graph(data, directed=True, multigraph=True, edges="edges")
+        except (json.JSONDecodeError, UnicodeDecodeError) as err:
+            raise ResponsesError(f"{path}: not JSON ({err})") from None
+        except (KeyError, TypeError, nx.NetworkXError) as err:
+            raise ResponsesError(f"{path}: not a node-link gait-web ({err})") from None
+        return cls._from_graph(graph, path)
+
+    @classmethod
+    def _from_graphml(cls, path: Path) -> GaitWeb:
+        try:
+            graph = nx.read_graphml(path, node_type=str, edge_key_type=str, force_multigraph=True)
+        except Exception as err:  # the XML parser and networkx raise many unrelated types
+            raise ResponsesError(f"{path}: not GraphML ({type(err).__name__}: {err})") from None
+        return cls._from_graph(graph, path)
+
+    @classmethod
+    def _from_edge_csv(cls, path: Path) -> GaitWeb:
+        """An exported edge table (one row per edge) back to answers; q1/q2/label are recomputed."""
+        table = _read_csv(path)
+        for column in ("participant", "reference", "study"):
+            if column not in table:
+                raise ResponsesError(f"{path}:1: missing column {column!r} (not a responses CSV either: "
+                                     "it has no 'question'/'response' columns)")
+        rows, where = [], []
+        suffixed = {q: [c for c in table.columns if c.endswith(f"_{q.lower()}")] for q in ("Q1", "Q2")}
+        for line, record in enumerate(table.to_dict("records"), start=2):
+            for question in ("Q1", "Q2"):
+                raw = record.get(_answer_attr("response", question))
+                if _blank(raw):
+                    continue
+                answer = {c[: -len("_q1")]: record[c] for c in suffixed[question]}
+                answer.update(participant=record["participant"], reference=record["reference"],
+                              study=record["study"], question=question, response=raw,
+                              gender=record.get("participant_gender"),
+                              reference_gender=record.get("reference_gender"),
+                              motion=record.get("participant_motion"),
+                              reference_motion=record.get("reference_motion"))
+                answer.pop("raw", None)
+                rows.append(answer)
+                where.append(f"{path}:{line} ({question})")
+        if not rows:
+            raise ResponsesError(f"{path}: no answers (no raw_q1/raw_q2 values)")
+        return cls.from_answers(pd.DataFrame(rows), where, source=str(path), default_study=path.stem)
+
+    # ------------------------------------------------------------------ views
+    @property
+    def nodes(self):
+        """The vertices with their attributes (networkx NodeView)."""
+        return self.graph.nodes
+
+    @property
+    def studies(self) -> list[str]:
+        return sorted({study for _, _, study in self.graph.edges(keys=True)})
+
+    def __len__(self) -> int:
+        return self.graph.number_of_nodes()
+
+    def __repr__(self) -> str:
+        return (f"GaitWeb({self.graph.number_of_nodes()} gaits, {self.graph.number_of_edges()} judgements, "
+                f"studies {self.studies})")
+
+    def answers(self) -> pd.DataFrame:
+        """Long table, one row per answer: the tidy CSV's columns plus ``recoded``."""
+        rows = [_edge_answer(self.graph, participant, reference, key, data, question)
+                for participant, reference, key, data in self.graph.edges(keys=True, data=True)
+                for question in ("Q1", "Q2") if _answer_attr("response", question) in data]
+        return pd.DataFrame(rows)
+
+    def edges_frame(self) -> pd.DataFrame:
+        """Wide table, one row per edge (the exported CSV's layout)."""
+        rows = []
+        for participant, reference, key, data in self.graph.edges(keys=True, data=True):
+            row = {"participant": participant, "reference": reference, "study": key}
+            row.update((name, value) for name, value in data.items() if name != "study")
+            for role, node in (("participant", participant), ("reference", reference)):
+                row[f"{role}_gender"] = self.graph.nodes[node].get("gender")
+                row[f"{role}_motion"] = self.graph.nodes[node].get("motion")
+            rows.append(row)
+        table = pd.DataFrame(rows, dtype=object)
+        first = ["participant", "reference", "study", "label", "q1", "q2", "raw_q1", "raw_q2",
+                 "own_side_q1", "own_side_q2"]
+        last = ["participant_gender", "reference_gender", "participant_motion", "reference_motion"]
+        middle = sorted(c for c in table.columns if c not in first and c not in last)
+        ordered = [c for c in first if c in table.columns] + middle + last
+        return table[ordered]
+
+    def labelled_pairs(self, rule: LabelRule = DEFAULT_RULE) -> list[tuple[str, str, int]]:
+        """(participant, reference, label) for every edge that ``rule`` labels (one per edge and study)."""
+        attribute = rule.question.lower()
+        return [(i, j, lab) for i, j, data in self.graph.edges(data=True)
+                if attribute in data and (lab := rule.label(data[attribute])) is not None]
+
+    # ------------------------------------------------------------------ export
+    def write(self, path: str | os.PathLike) -> Path:
+        """Export by extension: .csv (one row per edge), .json (node-link) or .graphml."""
+        path = Path(path)
+        writers = {".csv": self.to_csv, ".json": self.to_json, ".graphml": self.to_graphml}
+        if path.suffix.lower() not in writers:
+            raise GaitwebError(f"{path}: unknown export format (use {', '.join(_EXPORT_SUFFIXES)})")
+        writers[path.suffix.lower()](path)
+        return path
+
+    def to_csv(self, path: str | os.PathLike) -> None:
+        _atomic_write(Path(path), lambda tmp: self.edges_frame().to_csv(tmp, index=False))
+
+    def to_json(self, path: str | os.PathLike) -> None:
+        data = nx.node_link_data(self.graph, edges="edges")
+        text = json.dumps(data, indent=1, ensure_ascii=False)
+        _atomic_write(Path(path), lambda tmp: Path(tmp).write_text(text, encoding="utf-8"))
+
+    def to_graphml(self, path: str | os.PathLike) -> None:
+        _atomic_write(Path(path), lambda tmp: nx.write_graphml(self.graph, tmp))
+
+
+# ---------------------------------------------------------------------- helpers
+def _read_csv(path: Path, nrows: int | None = None) -> pd.DataFrame:
+    """All cells as text (blank = None); delimiter sniffed so TSV exports work too."""
+    try:
+        table = pd.read_csv(path, dtype=str, keep_default_na=False, sep=None, engine="python", nrows=nrows)
+    except FileNotFoundError:
+        raise GaitwebError(f"{path}: no such file") from None
+    except (pd.errors.ParserError, pd.errors.EmptyDataError, UnicodeDecodeError, csv.Error) as err:
+        raise ResponsesError(f"{path}: not a readable CSV ({str(err).splitlines()[0]})") from None
+    table.columns = [str(c).strip() for c in table.columns]
+    return table.map(lambda v: None if _blank(v) else v.strip())
+
+
+def _require_present(table: pd.DataFrame, columns: Sequence[str], where: Sequence[str]) -> None:
+    for column in columns:
+        empty = table[column].isna().to_numpy()
+        if empty.any():
+            raise ResponsesError(f"{where[int(np.flatnonzero(empty)[0])]}: column {column!r} is empty")
+
+
+def _checked_times(values: pd.Series, where: Sequence[str]) -> pd.Series:
+    numbers = pd.to_numeric(values, errors="coerce")
+    bad = (values.notna() & (numbers.isna() | (numbers < 0) | ~np.isfinite(numbers))).to_numpy()
+    if bad.any():
+        first = int(np.flatnonzero(bad)[0])
+        raise ResponsesError(f"{where[first]}: column 'response_time_s' {values.iloc[first]!r} is not a "
+                             "non-negative number of seconds")
+    return numbers.astype(float)
+
+
+def _add_nodes(graph: nx.MultiDiGraph, table: pd.DataFrame, where: Sequence[str]) -> None:
+    """One vertex per subject; gender must agree wherever it is given, motions and studies accumulate."""
+    roles = (("participant", "gender", "motion"), ("reference", "reference_gender", "reference_motion"))
+    genders: dict[str, tuple[str, str]] = {}
+    motions: dict[str, set[str]] = {}
+    studies: dict[str, set[str]] = {}
+    for role, gender_column, motion_column in roles:
+        for position, subject in enumerate(table[role]):
+            studies.setdefault(subject, set()).add(table["study"].iat[position])
+            gender = _scalar(table[gender_column].iat[position]) if gender_column in table else None
+            if gender is not None:
+                gender = str(gender).lower()
+                known = genders.setdefault(subject, (gender, where[position]))
+                if known[0] != gender:
+                    raise ResponsesError(f"{where[position]}: column {gender_column!r}: subject {subject!r} "
+                                         f"is {gender!r} here but {known[0]!r} at {known[1]}")
+            motion = _scalar(table[motion_column].iat[position]) if motion_column in table else None
+            if motion is not None:
+                motions.setdefault(subject, set()).update(str(motion).split(";"))
+    for subject in sorted(studies):
+        attributes = {"subject": subject, "study": ";".join(sorted(studies[subject]))}
+        if subject in genders:
+            attributes["gender"] = genders[subject][0]
+        if subject in motions:
+            attributes["motion"] = ";".join(sorted(motions[subject]))
+        graph.add_node(subject, **attributes)
+
+
+def _add_edges(graph: nx.MultiDiGraph, table: pd.DataFrame, extras: Sequence[str]) -> None:
+    """One edge per (participant, reference, study) with both questions' answers as suffixed attributes."""
+    fields = [f for f in (*PER_ANSWER_FIXED, *extras) if f in table.columns]
+    for (participant, reference, study), group in table.groupby(["participant", "reference", "study"], sort=True):
+        attributes: dict[str, object] = {"study": study}
+        for record in group.to_dict("records"):
+            question = record["question"]
+            attributes[question.lower()] = int(record["recoded"])
+            for field in fields:
+                value = _scalar(record[field])
+                if value is not None:
+                    attributes[_answer_attr(field, question)] = value
+        if "q2" in attributes:
+            lab = DEFAULT_RULE.label(attributes["q2"])
+            if lab is not None:
+                attributes["label"] = lab
+        graph.add_edge(participant, reference, key=study, **attributes)
+
+
+def _edge_answer(graph: nx.MultiDiGraph, participant: str, reference: str, key: str, data: Mapping,
+                 question: str) -> dict[str, object]:
+    """One answer row (tidy CSV columns) from an edge's attributes for ``question``."""
+    suffix = f"_{question.lower()}"
+    row: dict[str, object] = {"participant": str(participant), "reference": str(reference),
+                              "study": str(data.get("study", key)), "question": question,
+                              "recoded": data[question.lower()]}
+    for name, value in data.items():
+        if name.endswith(suffix):
+            row["response" if name == f"raw{suffix}" else name[: -len(suffix)]] = value
+    for role, prefix in ((participant, ""), (reference, "reference_")):
+        attributes = graph.nodes[role]
+        row[f"{prefix}gender"] = attributes.get("gender")
+        row[f"{prefix}motion"] = attributes.get("motion")
+    return row
