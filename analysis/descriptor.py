@@ -167,7 +167,9 @@ def sample_cycles(motion: Motion, *, cycles: Sequence[CycleLike] | None = None,
     """Angle, hand-distance and root-speed series of every cycle at uniform phases (see CycleSamples)."""
     sk = motion.skeleton
     label = motion.source or "motion"
-    sk.require(*dict.fromkeys(j for pair in _SEGMENTS.values() for j in pair), context=f"gait descriptor of {label}")
+    wrist = "wrist" if sk.has("left_wrist", "right_wrist") else "hand"  # CMU/walker "Hand" sits at the wrist
+    segments = {name: (proximal, distal.replace("wrist", wrist)) for name, (proximal, distal) in _SEGMENTS.items()}
+    sk.require(*dict.fromkeys(j for pair in segments.values() for j in pair), context=f"gait descriptor of {label}")
     cycles = tuple(detect_cycles(motion, foot) if cycles is None else cycles)
     n = motion.n_frames
     cycles = tuple(c for c in cycles if 0 <= c.start_frame < c.end_frame <= n - 1)
@@ -186,7 +188,7 @@ def sample_cycles(motion: Motion, *, cycles: Sequence[CycleLike] | None = None,
     hip_line = _lerp(pos[:, sk.index("left_hip")] - pos[:, sk.index("right_hip")], starts)
     forward = _cycle_forward(_lerp(root, ends) - _lerp(root, starts), hip_line)
     angles = {}
-    for name, (proximal, distal) in _SEGMENTS.items():
+    for name, (proximal, distal) in segments.items():
         v = _lerp(pos[:, sk.index(distal)] - pos[:, sk.index(proximal)], at)    # (cycles, S, 3)
         along = np.einsum("csk,ck->cs", v, forward)
         angles[name] = np.unwrap(np.arctan2(-(v @ _UP), along), axis=1)
