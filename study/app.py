@@ -1,0 +1,137 @@
+"""The Flask application factory.
+
+Configuration, in increasing priority: defaults below, ``config.py`` in the instance folder,
+``GAITWEB_*`` environment variables (``GAITWEB_DATABASE_URL``, ``GAITWEB_SECRET_KEY``, ``GAITWEB_ENV``…),
+then the ``config`` mapping passed in (tests). In production the app refuses the default secret key.
+"""
+
+from __future__ import annotations
+
+import os
+from collections.abc import Mapping
+from datetime import timedelta
+from pathlib import Path
+from typing import Any
+
+from flask import Flask, jsonify, redirect, render_template, request, url_for
+from flask_login import LoginManager
+from flask_wtf.csrf import CSRFError, CSRFProtect, generate_csrf
+from werkzeug.exceptions import HTTPException
+
+from motion.errors import GaitwebError
+
+from . import db, jobs, security
+from .models import Researcher
+
+DEFAULT_SECRET_KEY = "gaitweb-development-key-not-secret"
+TEMPLATES = Path(__file__).resolve().parents[1] / "templates"
+
+csrf = CSRFProtect()
+login_manager = LoginManager()
+
+
+class ConfigError(GaitwebError):
+    """The app's configuration is unsafe or incomplete."""
+
+
+def _defaults(instance: Path) -> dict[str, Any]:
+    return {
+        "ENV": "development",
+        "SECRET_KEY": DEFAULT_SECRET_KEY,
+        "DATABASE_URL": f"sqlite:///{instance / 'gaitweb.sqlite3'}",
+        "DATA_DIR": str(instance / "data"),
+        "MAX_CONTENT_LENGTH": 64 * 1024 * 1024,
+        "WTF_CSRF_TIME_LIMIT": 24 * 3600,  # a long video session must not lose its answers
+        "SESSION_COOKIE_HTTPONLY": True,
+        "SESSION_COOKIE_SAMESITE": "Lax",
+        "PERMANENT_SESSION_LIFETIME": timedelta(days=14),
+        "AUTO_MIGRATE": True,
+        "RESUME_JOBS": True,
+        "STIMULUS_RENDERER": None,  # callable(trial_spec, out_path, context); None → study.pipeline
+        "VIDEO_FOLDER": None,  # where rendered pair videos live; default DATA_DIR/stimuli
+        "SESSION_COOKIE_SECURE": None,  # None → True in production
+    }
+
+
+def create_app(config: Mapping[str, Any] | None = None) -> Flask:
+    """Build the app: configuration, database, CSRF, login, blueprints, security headers, jobs."""
+    config = dict(config or {})
+    instance = Path(config.pop("INSTANCE_PATH", None) or os.environ.get("GAITWEB_INSTANCE_PATH")
+                    or Path.cwd() / "instance").resolve()
+    app = Flask(__name__, instance_path=str(instance), instance_relative_config=True,
+                template_folder=str(TEMPLATES), static_folder="static")
+    app.config.from_mapping(_defaults(instance))
+    app.config.from_pyfile("config.py", silent=True)
+    app.config.from_prefixed_env("GAITWEB")
+    app.config.from_mapping(config)
+    production = app.config["ENV"] == "production"
+    if production and app.config["SECRET_KEY"] in (DEFAULT_SECRET_KEY, "", None):
+        raise ConfigError("refusing to start in production with the default secret key: "
+                          "set GAITWEB_SECRET_KEY or SECRET_KEY in the instance config.py")
+    if app.config["SESSION_COOKIE_SECURE"] is None:
+        app.config["SESSION_COOKIE_SECURE"] = production
+    app.config["REMEMBER_COOKIE_SECURE"] = app.config["SESSION_COOKIE_SECURE"]
+    app.config["REMEMBER_COOKIE_HTTPONLY"] = True
+    app.config["VIDEO_FOLDER"] = app.config["VIDEO_FOLDER"] or str(Path(app.config["DATA_DIR"]) / "stimuli")
+    for folder in (instance, Path(app.config["DATA_DIR"]), Path(app.config["VIDEO_FOLDER"])):
+        folder.mkdir(parents=True, exist_ok=True)
+
+    if app.config["AUTO_MIGRATE"]:
+        db.upgrade(app.config["DATABASE_URL"])
+    db.init_app(app)
+    csrf.init_app(app)
+    security.init_app(app)
+    _init_login(app)
+    _register_blueprints(app)
+    _register_errors(app)
+    app.jinja_env.globals["csrf_token"] = generate_csrf
+    if app.config["RESUME_JOBS"]:
+        jobs.resume_stale(app)
+    return app
+
+
+def _init_login(app: Flask) -> None:
+    login_manager.init_app(app)
+    login_manager.login_view = "researcher.login"
+    login_manager.session_protection = "strong"
+
+    @login_manager.user_loader
+    def _load(user_id: str) -> Researcher | None:
+        return db.session().get(Researcher, int(user_id))
+
+
+def _register_blueprints(app: Flask) -> None:
+    from .api import api
+    from .participant import participant
+    from .researcher import researcher
+
+    app.register_blueprint(participant, url_prefix="/p")
+    app.register_blueprint(researcher, url_prefix="/r")
+    app.register_blueprint(api, url_prefix="/api")
+
+    @app.get("/")
+    def index():
+        return redirect(url_for("researcher.dashboard"))
+
+
+def _register_errors(app: Flask) -> None:
+    @app.errorhandler(CSRFError)
+    def _csrf_error(err: CSRFError):
+        """An expired or missing token: the API tells the client to retry with a fresh token; pages are
+        re-rendered with the form's values so nothing typed is lost."""
+        if request.blueprint == "api" or request.is_json:
+            return jsonify(error="csrf", message=err.description, csrf_token=generate_csrf()), 400
+        return render_template("csrf_error.html", message=err.description,
+                               form=request.form, action=request.path), 400
+
+    @app.errorhandler(HTTPException)
+    def _http_error(err: HTTPException):
+        if request.blueprint == "api":
+            return jsonify(error=err.name, message=err.description), err.code
+        return render_template("error.html", error=err), err.code
+
+    @app.errorhandler(GaitwebError)
+    def _user_error(err: GaitwebError):
+        if request.blueprint == "api":
+            return jsonify(error="invalid", message=str(err)), 400
+        return render_template("error.html", error=err, message=str(err)), 400

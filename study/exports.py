@@ -1,0 +1,92 @@
+"""Exports of a study: the tidy responses table, the gait-web, live progress.
+
+The tidy table has one row per participant × trial × question with the raw screen value, the side of
+the own gait, the recoded value and the label (both computed by ``analysis.recode``), response time
+and timestamps. Its Likert rows use the column names of the analysis wing's responses CSV, so
+``GaitWeb.from_responses_csv`` reads the section-2 pairs directly.
+"""
+
+from __future__ import annotations
+
+import statistics
+from pathlib import Path
+
+import pandas as pd
+from sqlalchemy import func, select
+from sqlalchemy.orm import Session, aliased
+
+from . import pipeline
+from .models import Participant, Response, Study, Trial
+from .security import as_utc
+
+TIDY_COLUMNS = ("study", "participant", "gender", "reference", "reference_gender", "section", "kind",
+                "position", "question", "response", "own_side", "recoded", "label", "chose_own",
+                "response_time_s", "answered_at", "updated_at", "left", "right", "motion", "reference_motion",
+                "excluded", "reference_excluded")
+QUESTION_NAMES = {"q1": "Q1", "q2": "Q2", "choice": "choice"}
+
+
+def _side(side: dict) -> str:
+    return f"{side['gait']} gait / {side['avatar']} avatar / clip {side.get('clip', 0)}"
+
+
+def tidy_responses(db: Session, study: Study) -> pd.DataFrame:
+    """Every saved answer of the study as one tidy row (see module docstring)."""
+    other = aliased(Participant)
+    rows = db.execute(
+        select(Response, Trial, Participant, other)
+        .join(Trial, Response.trial_id == Trial.id)
+        .join(Participant, Response.participant_id == Participant.id)
+        .outerjoin(other, Trial.other_id == other.id)
+        .where(Participant.study_id == study.id)
+        .order_by(Participant.code, Trial.position, Response.question)).all()
+    records = []
+    for response, trial, person, rival in rows:
+        question = QUESTION_NAMES[response.question]
+        reference = rival.code if rival is not None else (
+            person.code if trial.kind == "catch" else f"{study.section1_b}")
+        records.append({
+            "study": study.name, "participant": person.code, "gender": person.gender, "reference": reference,
+            "reference_gender": rival.gender if rival is not None else person.gender,
+            "section": trial.section, "kind": trial.kind, "position": trial.position, "question": question,
+            "response": response.value, "own_side": trial.own_side,
+            "chose_own": (("left", "right")[response.value - 1] == trial.own_side) if question == "choice" else None,
+            "response_time_s": None if response.response_time_ms is None else response.response_time_ms / 1000,
+            "answered_at": as_utc(response.created_at).isoformat(), "updated_at": as_utc(response.updated_at).isoformat(),
+            "left": _side(trial.left), "right": _side(trial.right), "motion": person.walk_hash,
+            "reference_motion": rival.walk_hash if rival is not None else None,
+            "excluded": person.excluded, "reference_excluded": bool(rival.excluded) if rival is not None else False})
+    table = pd.DataFrame.from_records(records, columns=[c for c in TIDY_COLUMNS if c not in ("recoded", "label")])
+    return pipeline.recoded_and_labels(table)[list(TIDY_COLUMNS)]
+
+
+def gaitweb_records(tidy: pd.DataFrame) -> pd.DataFrame:
+    """The rows of the gait-web: section-2 pairs (not catch trials or repeats) of included participants."""
+    keep = (tidy["kind"] == "pair") & ~tidy["excluded"].astype(bool) & ~tidy["reference_excluded"].astype(bool)
+    columns = ["study", "participant", "gender", "reference", "reference_gender", "question", "response",
+               "own_side", "response_time_s", "answered_at", "motion", "reference_motion"]
+    return tidy.loc[keep, columns]
+
+
+def write_gaitweb(db: Session, study: Study, path: Path) -> Path:
+    """The study's gait-web written by the analysis wing (.csv, .json or .graphml by extension)."""
+    records = gaitweb_records(tidy_responses(db, study))
+    return pipeline.gaitweb(records.to_dict("records"), study.name).write(path)
+
+
+def progress(db: Session, study: Study) -> dict:
+    """Live progress: invited, started, finished, answers per participant, median completion time."""
+    counts = dict(db.execute(select(Response.participant_id, func.count()).join(Participant)
+                             .where(Participant.study_id == study.id).group_by(Response.participant_id)).all())
+    people = [p for p in study.participants if p.withdrawn_at is None]
+    durations = [(as_utc(p.finished_at) - as_utc(p.started_at)).total_seconds()
+                 for p in people if p.finished_at and p.started_at]
+    return {
+        "participants": len(people),
+        "consented": sum(p.consent is True for p in people),
+        "declined": sum(p.consent is False for p in people),
+        "started": sum(p.started_at is not None for p in people),
+        "finished": sum(p.finished_at is not None for p in people),
+        "answers": {p.code: counts.get(p.id, 0) for p in people},
+        "median_time_s": statistics.median(durations) if durations else None,
+    }

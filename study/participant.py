@@ -1,0 +1,247 @@
+"""Participant pages: invitation link → consent → demographics → instructions → trials → completion.
+
+The invitation token is exchanged for a session cookie on the first visit and the browser is sent to a
+clean URL, so the token is not left in the history or in a Referer. Where a participant is in the survey
+is derived from the database alone, so they resume exactly where they stopped, from any device.
+"""
+
+from __future__ import annotations
+
+from datetime import UTC, datetime
+
+from flask import (
+    Blueprint,
+    abort,
+    current_app,
+    redirect,
+    render_template,
+    request,
+    send_file,
+    session,
+    url_for,
+)
+from sqlalchemy import delete, select
+
+from . import db, jobs
+from .models import Participant, Response, ResponseAudit, Study, Trial, TrialEvent
+from .pipeline import LIKERT_LABELS, QUESTION_TEXT
+from .security import token_hash
+
+participant = Blueprint("participant", __name__)
+
+GENDERS = ("female", "male", "non-binary", "prefer not to say")
+PLATFORM_PARAMETERS = {  # platform → (participant id parameter, other parameters kept with the session)
+    "prolific": ("PROLIFIC_PID", ("STUDY_ID", "SESSION_ID")),
+    "mturk": ("workerId", ("assignmentId", "hitId")),
+    "sona": ("id", ()),
+}
+
+
+def current() -> Participant:
+    """The participant of this session; 404 when there is none or they can no longer take part."""
+    participant_id = session.get("participant_id")
+    person = db.session().get(Participant, participant_id) if participant_id else None
+    if person is None or person.withdrawn_at is not None or person.excluded or person.consent is False:
+        abort(404)
+    return person
+
+
+def _enter(person: Participant | None):
+    if person is None or person.withdrawn_at is not None or person.excluded or person.consent is False:
+        abort(404)
+    session.clear()
+    session.permanent = True
+    session["participant_id"] = person.id
+    return redirect(url_for(".home"))
+
+
+@participant.get("/<string(minlength=20):token>")
+def invitation(token: str):
+    """Exchange an invitation token for a session and redirect to the clean survey URL."""
+    person = db.session().scalar(select(Participant).where(Participant.token_hash == token_hash(token)))
+    return _enter(person)
+
+
+@participant.get("/enter/<int:study_id>/<platform>")
+def platform_entry(study_id: int, platform: str):
+    """Entry from a recruitment platform (Prolific, MTurk, SONA): the platform's id names the participant."""
+    if platform not in PLATFORM_PARAMETERS:
+        abort(404)
+    id_parameter, kept = PLATFORM_PARAMETERS[platform]
+    platform_id = request.args.get(id_parameter, "").strip()
+    if not platform_id:
+        abort(404)
+    s = db.session()
+    person = s.scalar(select(Participant).where(Participant.study_id == study_id,
+                                                Participant.platform_id == platform_id))
+    if person is not None:
+        person.platform_session = {"platform": platform, **{k: request.args.get(k, "") for k in kept}}
+        s.commit()
+    return _enter(person)
+
+
+def next_step(person: Participant) -> str:
+    """The endpoint where this participant continues."""
+    if person.finished_at is not None:
+        return ".complete"
+    if person.consent is None:
+        return ".consent"
+    if person.reported_gender is None:
+        return ".demographics"
+    if person.instructions_at is None:
+        return ".instructions"
+    return ".trial"
+
+
+@participant.get("/")
+def home():
+    return redirect(url_for(next_step(current())))
+
+
+@participant.route("/consent", methods=["GET", "POST"])
+def consent():
+    person = current()
+    if person.consent is not None:
+        return redirect(url_for(next_step(person)))
+    if request.method == "POST":
+        choice = request.form.get("consent")
+        if choice not in ("agree", "decline"):
+            return render_template("participant/consent.html", study=person.study,
+                                   error="Please choose whether you agree to take part."), 400
+        s = db.session()
+        person.consent, person.consent_at = choice == "agree", datetime.now(UTC)
+        s.commit()
+        if not person.consent:
+            session.clear()
+            return render_template("participant/declined.html")
+        return redirect(url_for(".demographics"))
+    return render_template("participant/consent.html", study=person.study)
+
+
+@participant.route("/demographics", methods=["GET", "POST"])
+def demographics():
+    person = current()
+    if person.reported_gender is not None or person.consent is not True:
+        return redirect(url_for(next_step(person)))
+    if request.method == "POST":
+        gender, age_text = request.form.get("gender", ""), request.form.get("age", "").strip()
+        errors = {}
+        if gender not in GENDERS:
+            errors["gender"] = "Please choose one of the options."
+        if not age_text.isdigit() or not 18 <= int(age_text) <= 120:
+            errors["age"] = "Please give your age in years (18 to 120)."
+        if errors:
+            return render_template("participant/demographics.html", genders=GENDERS, errors=errors,
+                                   form=request.form), 400
+        person.reported_gender, person.reported_age = gender, int(age_text)
+        db.session().commit()
+        return redirect(url_for(".instructions"))
+    return render_template("participant/demographics.html", genders=GENDERS, errors={}, form={})
+
+
+@participant.route("/instructions", methods=["GET", "POST"])
+def instructions():
+    person = current()
+    if next_step(person) != ".instructions":
+        return redirect(url_for(next_step(person)))
+    if request.method == "POST":
+        person.instructions_at = datetime.now(UTC)
+        db.session().commit()
+        return redirect(url_for(".trial"))
+    return render_template("participant/instructions.html", study=person.study, n_trials=len(person.trials))
+
+
+def answered_questions(person: Participant) -> dict[int, dict[str, int]]:
+    """trial id → {question: value} of this participant's saved answers."""
+    rows = db.session().execute(select(Response.trial_id, Response.question, Response.value)
+                                .where(Response.participant_id == person.id))
+    answers: dict[int, dict[str, int]] = {}
+    for trial_id, question, value in rows:
+        answers.setdefault(trial_id, {})[question] = value
+    return answers
+
+
+def first_unanswered(trials: list[Trial], answers: dict[int, dict[str, int]]) -> int | None:
+    """Position of the first trial with a question left, or None when all are answered."""
+    return next((t.position for t in trials if set(t.questions) - set(answers.get(t.id, {}))), None)
+
+
+@participant.get("/trial")
+def trial():
+    """One trial page; ``?position=n`` revisits an earlier trial (changing an answer is audited)."""
+    person = current()
+    if next_step(person) != ".trial":
+        return redirect(url_for(next_step(person)))
+    trials = person.trials
+    if not trials:
+        return render_template("participant/not_ready.html"), 503
+    answers = answered_questions(person)
+    resume = first_unanswered(trials, answers)
+    wanted = request.args.get("position", type=int)
+    if wanted is not None and not 0 <= wanted < len(trials):
+        abort(404)
+    position = resume if wanted is None or resume is not None and wanted > resume else wanted
+    if position is None:
+        return render_template("participant/finish.html", n_trials=len(trials))
+    shown = trials[position]
+    return render_template("participant/trial.html", trial=shown, n_trials=len(trials),
+                           answers=answers.get(shown.id, {}), labels=LIKERT_LABELS, questions=QUESTION_TEXT,
+                           last=position == len(trials) - 1)
+
+
+@participant.get("/video/<int:trial_id>")
+def video(trial_id: int):
+    """A trial's pair video, only to the participant it was made for (404 otherwise); range requests."""
+    person = current()
+    shown = db.session().get(Trial, trial_id)
+    if shown is None or shown.participant_id != person.id or not shown.video_key:
+        abort(404)
+    path = jobs.video_path(current_app, shown.video_key)
+    if not path.is_file():
+        abort(404)
+    return send_file(path, mimetype="video/mp4", conditional=True, etag=shown.video_key, max_age=None)
+
+
+@participant.get("/complete")
+def complete():
+    person = current()
+    if person.finished_at is None:
+        return redirect(url_for(next_step(person)))
+    study: Study = person.study
+    return render_template("participant/complete.html", study=study,
+                           redirect_url=completion_redirect(study, person))
+
+
+def completion_redirect(study: Study, person: Participant) -> str:
+    """The study's completion URL with ``{code}`` and platform fields filled in ("" when none)."""
+    if not study.completion_url:
+        return ""
+    fields = {"code": study.completion_code, "participant": person.platform_id or person.code,
+              **(person.platform_session or {})}
+    try:
+        return study.completion_url.format(**fields)
+    except (KeyError, IndexError, ValueError):
+        return study.completion_url
+
+
+@participant.post("/withdraw")
+def withdraw():
+    """The participant withdraws: their answers and their gait-web edges are deleted."""
+    person = current()
+    withdraw_participant(person)
+    session.clear()
+    return render_template("participant/withdrawn.html")
+
+
+def withdraw_participant(person: Participant) -> None:
+    """Delete a participant's answers, audit rows and events, and every answer about their gait
+    (the gait-web edges touching them); their walk is no longer used and the invitation stops working."""
+    s = db.session()
+    about_them = select(Trial.id).where(Trial.other_id == person.id)
+    for table in (Response, ResponseAudit, TrialEvent):
+        s.execute(delete(table).where(table.participant_id == person.id))
+        s.execute(delete(table).where(table.trial_id.in_(about_them)))
+    person.withdrawn_at = datetime.now(UTC)
+    person.token_hash = None
+    person.walk_path = None
+    s.commit()
