@@ -1,0 +1,182 @@
+"""Signal filters for motions: zero-phase low-pass, bone-length repair and short-gap filling.
+
+Every filter returns a new Motion (the input is never modified) and records what it did in
+``meta["filters"]``; anything it could not do (a clip too short, a gap too long) goes to ``warnings``.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from scipy.interpolate import PchipInterpolator
+from scipy.signal import butter, sosfiltfilt
+
+from .errors import GaitwebError
+from .motion import INFERRED, NOT_TRACKED, Motion
+
+
+def _record(motion: Motion, entry: str) -> dict:
+    meta = dict(motion.meta)
+    meta["filters"] = [*motion.meta.get("filters", []), entry]
+    return meta
+
+
+def align_hemispheres(quats: np.ndarray) -> np.ndarray:
+    """Quaternions (F, ..., 4) with signs flipped so consecutive frames lie in the same hemisphere."""
+    q = np.array(quats, dtype=np.float64)
+    if len(q) < 2:
+        return q
+    dots = np.sum(q[1:] * q[:-1], axis=-1)
+    flips = np.concatenate([np.ones((1,) + dots.shape[1:]), np.where(dots < 0, -1.0, 1.0)])
+    return q * np.cumprod(flips, axis=0)[..., None]
+
+
+def _interpolate_nans(columns: np.ndarray) -> np.ndarray:
+    """Columns (F, K) with NaNs replaced by linear interpolation (edges held), for filtering only."""
+    out = columns.copy()
+    frames = np.arange(len(out))
+    for k in np.flatnonzero(np.isnan(out).any(axis=0)):
+        good = ~np.isnan(out[:, k])
+        if good.any():
+            out[:, k] = np.interp(frames, frames[good], out[good, k])
+    return out
+
+
+def _lowpass_columns(columns: np.ndarray, sos: np.ndarray) -> np.ndarray:
+    """Zero-phase filtering of (F, K) along frames; NaNs are bridged for the filter and put back."""
+    nan = np.isnan(columns)
+    default_padlen = 3 * (2 * len(sos) + 1 - min((sos[:, 2] == 0).sum(), (sos[:, 5] == 0).sum()))
+    padlen = min(default_padlen, len(columns) - 1)
+    filtered = sosfiltfilt(sos, _interpolate_nans(columns), axis=0, padlen=padlen)
+    filtered[nan] = np.nan
+    return filtered
+
+
+def lowpass(motion: Motion, cutoff_hz: float = 6.0, order: int = 4) -> Motion:
+    """Zero-phase Butterworth low-pass (``sosfiltfilt``) of positions, or of root positions and
+    hemisphere-aligned quaternion components (renormalized) for rotational motions.
+
+    Clips shorter than the filter's default padding are filtered with the padding cut to the clip;
+    a clip of fewer than 3 frames is returned unchanged with a warning.
+    """
+    nyquist = motion.fps / 2
+    if not 0 < cutoff_hz < nyquist:
+        raise GaitwebError(f"low-pass cutoff must be between 0 and the Nyquist frequency {nyquist:g} Hz, "
+                           f"got {cutoff_hz:g} Hz")
+    if order < 1:
+        raise GaitwebError(f"low-pass filter order must be at least 1, got {order}")
+    if motion.n_frames < 3:
+        result = motion.copy()
+        result.warnings.append(f"low-pass skipped: {motion.n_frames} frames are too few to filter")
+        return result
+    sos = butter(order, cutoff_hz, btype="low", fs=motion.fps, output="sos")
+    meta = _record(motion, f"lowpass {cutoff_hz:g} Hz order {order}")
+    F = motion.n_frames
+    if motion.positions is not None:
+        pos = _lowpass_columns(motion.positions.reshape(F, -1), sos).reshape(motion.positions.shape)
+        return motion.copy(positions=pos, meta=meta)
+    quats = align_hemispheres(motion.rotations)
+    quats = _lowpass_columns(quats.reshape(F, -1), sos).reshape(quats.shape)
+    quats /= np.linalg.norm(quats, axis=-1, keepdims=True)
+    root = _lowpass_columns(motion.root_positions, sos)
+    local = None
+    if motion.local_translations is not None:
+        local = _lowpass_columns(motion.local_translations.reshape(F, -1), sos).reshape(motion.local_translations.shape)
+    return motion.copy(rotations=quats, root_positions=root, local_translations=local, meta=meta)
+
+
+def repair_bone_lengths(motion: Motion) -> Motion:
+    """Position data with every bone set to its median length along the parent→child direction,
+    root outward (vectorized over frames); the skeleton's offsets get the same lengths.
+
+    Rotational motions already have constant bones and are returned as an unchanged copy.
+    """
+    if motion.positions is None:
+        return motion.copy()
+    sk = motion.skeleton
+    raw = motion.positions
+    fixed = raw.copy()
+    offsets = sk.offsets.copy()
+    for j in range(1, sk.n_joints):
+        p = sk.parents[j]
+        bone = raw[:, j] - raw[:, p]
+        length = np.linalg.norm(bone, axis=1)
+        valid = np.isfinite(length) & (length > 1e-9)
+        if not valid.any():
+            continue
+        median = float(np.median(length[valid]))
+        direction = np.where(valid[:, None], bone / np.where(valid, length, 1.0)[:, None], np.nan)
+        fixed[:, j] = fixed[:, p] + median * direction
+        rest = np.linalg.norm(offsets[j])
+        if rest > 1e-12:
+            offsets[j] *= median / rest
+    skeleton = type(sk)(sk.names, sk.parents.copy(), offsets, dict(sk.end_sites))
+    return motion.copy(skeleton=skeleton, positions=fixed, meta=_record(motion, "repair_bone_lengths"))
+
+
+def _runs(mask: np.ndarray) -> list[tuple[int, int]]:
+    """Half-open (start, stop) frame runs where ``mask`` (F,) is true."""
+    edges = np.diff(np.concatenate([[0], mask.astype(np.int8), [0]]))
+    return list(zip(np.flatnonzero(edges == 1), np.flatnonzero(edges == -1), strict=True))
+
+
+def _fill_array(values: np.ndarray, missing: np.ndarray, max_frames: int, fps: float,
+                names: list[str]) -> tuple[np.ndarray, list[tuple[int, int, int]], list[str]]:
+    """Fill the short inner gaps of ``values`` (F, K, D) where ``missing`` (F, K); returns the filled
+    array, the filled runs (k, start, stop) and a description of the runs left alone."""
+    values = values.copy()
+    frames = np.arange(len(values))
+    filled: list[tuple[int, int, int]] = []
+    left: list[str] = []
+    for k in np.flatnonzero(missing.any(axis=0)):
+        good = ~missing[:, k]
+        for a, b in _runs(missing[:, k]):
+            if a > 0 and b < len(values) and b - a <= max_frames and good.sum() >= 2:
+                filled.append((k, a, b))
+            else:
+                left.append(f"{names[k]} {a / fps:.2f}-{b / fps:.2f} s")
+        inner = [(a, b) for kk, a, b in filled if kk == k]
+        if inner:
+            interpolator = PchipInterpolator(frames[good], values[good, k], axis=0)
+            for a, b in inner:
+                values[a:b, k] = interpolator(frames[a:b])
+    return values, filled, left
+
+
+def fill_gaps(motion: Motion, max_gap_s: float = 0.2) -> Motion:
+    """Interpolate (shape-preserving PCHIP through the valid frames) joints that are NaN or not tracked
+    over gaps of at most ``max_gap_s`` bounded by valid frames on both sides; filled frames become
+    ``INFERRED``. Longer gaps and gaps at the clip's ends are left as they are and reported.
+
+    Rotational motions: NaN root positions and NaN quaternions (hemisphere-aligned, renormalized).
+    """
+    if max_gap_s < 0:
+        raise GaitwebError(f"max_gap_s must be >= 0, got {max_gap_s}")
+    max_frames = int(np.floor(max_gap_s * motion.fps + 1e-9))
+    meta = _record(motion, f"fill_gaps {max_gap_s:g} s")
+    names = motion.skeleton.names
+    if motion.positions is not None:
+        missing = np.isnan(motion.positions).any(axis=2)
+        if motion.tracking is not None:
+            missing |= motion.tracking == NOT_TRACKED
+        positions, filled, left = _fill_array(motion.positions, missing, max_frames, motion.fps, names)
+        tracking = None if motion.tracking is None else motion.tracking.copy()
+        if tracking is not None:
+            for k, a, b in filled:
+                tracking[a:b, k] = INFERRED
+        result = motion.copy(positions=positions, tracking=tracking, meta=meta)
+    else:
+        root = motion.root_positions[:, None]
+        root, filled_root, left_root = _fill_array(root, np.isnan(root).any(axis=2), max_frames, motion.fps,
+                                                   ["root position"])
+        quats = align_hemispheres(motion.rotations)
+        quats, filled, left = _fill_array(quats, np.isnan(quats).any(axis=2), max_frames, motion.fps, names)
+        quats /= np.linalg.norm(quats, axis=-1, keepdims=True)
+        filled, left = filled + filled_root, left + left_root
+        result = motion.copy(root_positions=root[:, 0], rotations=quats, meta=meta)
+    if filled:
+        result.warnings.append(f"filled {len(filled)} gap(s) of at most {max_gap_s:g} s by interpolation")
+    if left:
+        shown = "; ".join(left[:6]) + (f"; … {len(left) - 6} more" if len(left) > 6 else "")
+        result.warnings.append(f"left {len(left)} gap(s) unfilled (longer than {max_gap_s:g} s or at an end): "
+                               f"{shown}")
+    return result
