@@ -1,0 +1,296 @@
+"""Simulated participants: a generative model of people judging gait pairs, for testing and power analysis.
+
+The model (every symbol is a field of `ParticipantModel`):
+
+1. **Gaits.** Every participant contributes one gait (the paper's design: the participants are the
+   gait database). A gait has a hidden perceptual embedding ``e``: the z-scored style parameters of a
+   procedural walker (`motion.walker.WalkerParams`, body proportions left out because the videos show
+   every motion on the participant's own avatar; stride as a share of height), scaled by the per-
+   parameter perceptual ``weights`` (W) and by 1/√k — or, with ``source="latent"``, a standard normal
+   vector in ``latent_dims`` dimensions.
+2. **Who judges whom.** Participant p judges ``gaits_per_gender`` other gaits of their own gender,
+   drawn without replacement, each on a screen with their own gait on a random side.
+3. **Perceived distance.** d̃(p, j) = ‖W(e_p − e_j)‖ + ε with trial noise ε ~ N(0, ``distance_noise`` · σ_d),
+   σ_d the spread (sd) of the distances over all same-gender pairs.
+4. **Answer.** The recoded latent η = ``slope`` · s_p · (θ − d̃) / σ_d, θ the ``threshold_quantile``
+   quantile of the same-gender distances: near gaits push towards 7 (reference accepted as own), far
+   ones towards 1. The participant-specific sensitivity s_p ~ LogNormal(0, ``sensitivity_sd``) makes
+   some judges more decided than others, so p→j and j→p differ (asymmetry).
+   On the screen the latent is +η with the own gait on the left and −η on the right, minus the
+   participant's side bias b_p ~ N(``side_bias``, ``side_bias_sd``) (b > 0 pulls towards "Left much
+   better"). The raw screen value follows an ordered logit with ``cutpoints``: P(raw ≤ k) = σ(c_k − L).
+   With probability ``lapse`` the answer is instead uniform over 1–7 (inattention).
+5. **Two questions.** Q2 ("depicts your gait") uses η; Q1 ("better depiction of yourself") uses
+   ``q1_weight`` · η + N(0, ``q1_noise``) (appearance and taste blur it), on the same screen.
+6. **Response time.** log t ~ N(log ``rt_median_s`` − ``rt_speedup`` · |L|, ``rt_sd_log``): clear
+   differences are answered faster.
+
+The answers come out as the study stores them (raw screen value + own_side, in the tidy responses CSV
+of docs/responses-csv.md); the hidden quantities are kept apart in ``SimulatedStudy.truth``.
+`power_curve` runs part B's cross-validation (`analysis.evaluation`) on simulated studies of growing size.
+"""
+
+from __future__ import annotations
+
+import os
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+from scipy.special import expit
+
+from motion.errors import GaitwebError
+from motion.walker import WalkerParams, generate_walker
+
+from .gaitweb import GaitWeb
+
+PERCEPTUAL_PARAMETERS = (
+    "cadence_steps_s", "stride_ratio", "stance_fraction", "step_width_m", "toe_out_deg", "hip_flexion_bias_deg",
+    "knee_stance_flexion_deg", "knee_swing_flexion_deg", "ankle_pushoff_deg", "arm_swing_deg",
+    "arm_abduction_deg", "elbow_flexion_deg", "elbow_swing_deg", "pelvis_rotation_deg", "pelvis_tilt_deg",
+    "pelvis_obliquity_deg", "thorax_rotation_deg", "trunk_lean_deg", "lateral_sway_m", "head_bob_deg",
+    "asymmetry",
+)
+SOURCES = ("walker", "latent")
+FEATURES = ("descriptor", "params", "embedding")
+
+
+@dataclass(frozen=True)
+class ParticipantModel:
+    """Parameters of the simulated judges (see the module docstring for the model).
+
+    The defaults roughly reproduce the paper's answer shares with walker gaits (measured on 400
+    simulated participants: Q2 about 62 % recoded ≤ 3, 25 % strongest, 11 % neutral; Q1 about 56 %).
+    """
+
+    slope: float = 1.5
+    threshold_quantile: float = 0.22
+    cutpoints: tuple[float, ...] = (-3.0, -1.0, -0.35, 0.35, 1.0, 2.5)
+    distance_noise: float = 0.5
+    sensitivity_sd: float = 0.25
+    side_bias: float = 0.2
+    side_bias_sd: float = 0.2
+    lapse: float = 0.05
+    q1_weight: float = 0.6
+    q1_noise: float = 0.8
+    rt_median_s: float = 4.0
+    rt_sd_log: float = 0.35
+    rt_speedup: float = 0.15
+    weights: Mapping[str, float] = field(default_factory=dict)
+
+    def __post_init__(self) -> None:
+        cuts = np.asarray(self.cutpoints, dtype=float)
+        if cuts.shape != (6,) or not np.all(np.diff(cuts) > 0):
+            raise GaitwebError(f"cutpoints must be 6 increasing numbers, got {self.cutpoints}")
+        if not 0 < self.threshold_quantile < 1:
+            raise GaitwebError(f"threshold_quantile must lie in (0, 1), got {self.threshold_quantile}")
+        if not 0 <= self.lapse <= 1:
+            raise GaitwebError(f"lapse must be a probability, got {self.lapse}")
+        unknown = set(self.weights) - set(PERCEPTUAL_PARAMETERS)
+        if unknown:
+            raise GaitwebError(f"unknown perceptual parameters in weights: {', '.join(sorted(unknown))}")
+
+
+@dataclass
+class SimulatedGaits:
+    """The simulated gait pool: ids, genders, hidden embeddings and (for walkers) their parameters."""
+
+    ids: list[str]
+    genders: np.ndarray
+    embedding: np.ndarray
+    params: list[WalkerParams] | None = None
+    parameter_table: np.ndarray | None = None
+
+    def features(self, kind: str = "descriptor", *, seed: int = 0, noise: float = 0.3) -> np.ndarray:
+        """What a classifier gets to see of each gait.
+
+        ``descriptor``: the paper's 24 numbers of the generated walk (`analysis.descriptor.describe`);
+        ``params``: the z-scored walker parameters plus N(0, ``noise``) measurement noise;
+        ``embedding``: the hidden embedding itself plus the same noise (an optimistic upper bound).
+        """
+        if kind not in FEATURES:
+            raise GaitwebError(f"features must be one of {', '.join(FEATURES)}, got {kind!r}")
+        rng = np.random.default_rng(seed)
+        if kind == "embedding":
+            base = self.embedding * np.sqrt(self.embedding.shape[1])
+            return base + rng.normal(0.0, noise, base.shape)
+        if self.params is None:
+            raise GaitwebError(f"features={kind!r} needs walker gaits (source='walker')")
+        if kind == "params":
+            return self.parameter_table + rng.normal(0.0, noise, self.parameter_table.shape)
+        from .descriptor import describe
+
+        return np.vstack([describe(generate_walker(p)) for p in self.params])
+
+
+def perceptual_parameters(params: WalkerParams) -> np.ndarray:
+    """The style parameters a viewer sees on their own avatar (stride relative to height)."""
+    values = params.as_dict() | {"stride_ratio": params.stride_length_m / params.height_m}
+    return np.array([values[name] for name in PERCEPTUAL_PARAMETERS], dtype=float)
+
+
+def _zscore(table: np.ndarray) -> np.ndarray:
+    spread = table.std(axis=0)
+    return (table - table.mean(axis=0)) / np.where(spread > 0, spread, 1.0)
+
+
+def make_gaits(n: int, seed: int = 0, *, source: str = "walker", model: ParticipantModel | None = None,
+               latent_dims: int = 6) -> SimulatedGaits:
+    """``n`` gaits with balanced genders (shuffled) and their perceptual embeddings."""
+    if n < 2:
+        raise GaitwebError(f"a simulated study needs at least 2 participants, got {n}")
+    if source not in SOURCES:
+        raise GaitwebError(f"source must be one of {', '.join(SOURCES)}, got {source!r}")
+    model = model or ParticipantModel()
+    rng = np.random.default_rng(seed)
+    genders = rng.permutation(np.where(np.arange(n) % 2 == 0, "female", "male"))
+    ids = [f"P{i + 1:03d}" for i in range(n)]
+    if source == "latent":
+        return SimulatedGaits(ids, genders, rng.standard_normal((n, latent_dims)) / np.sqrt(latent_dims))
+    params = [WalkerParams.random(int(s), str(g)) for s, g in zip(rng.integers(0, 2**31, n), genders, strict=True)]
+    table = _zscore(np.vstack([perceptual_parameters(p) for p in params]))
+    weights = np.array([model.weights.get(name, 1.0) for name in PERCEPTUAL_PARAMETERS])
+    return SimulatedGaits(ids, genders, table * weights / np.sqrt(len(weights)), params, table)
+
+
+@dataclass
+class SimulatedStudy:
+    """Answers as the study stores them, the hidden truth per trial, and the gaits behind them."""
+
+    answers: pd.DataFrame
+    truth: pd.DataFrame
+    gaits: SimulatedGaits
+    model: ParticipantModel
+
+    def web(self) -> GaitWeb:
+        return GaitWeb.from_answers(self.answers, source="simulation")
+
+    def to_csv(self, path: str | os.PathLike) -> Path:
+        """Write the tidy responses CSV (docs/responses-csv.md)."""
+        path = Path(path)
+        self.answers.to_csv(path, index=False)
+        return path
+
+    def write_motions(self, folder: str | os.PathLike) -> list[Path]:
+        """Write every walker gait as ``<id>.bvh`` into ``folder`` (the `--motions` folder of training)."""
+        if self.gaits.params is None:
+            raise GaitwebError("latent gaits have no motion to write (use source='walker')")
+        from motion.formats.bvh import write_bvh
+
+        folder = Path(folder)
+        folder.mkdir(parents=True, exist_ok=True)
+        paths = [folder / f"{gait_id}.bvh" for gait_id in self.gaits.ids]
+        for params, path in zip(self.gaits.params, paths, strict=True):
+            write_bvh(generate_walker(params), path)
+        return paths
+
+
+def _ordered_logit_draw(latent: np.ndarray, cutpoints: np.ndarray, uniform: np.ndarray) -> np.ndarray:
+    """Sample levels 1–7 with P(level ≤ k) = σ(c_k − latent), by inverting the CDF at ``uniform``."""
+    cdf = expit(cutpoints[None, :] - latent[:, None])
+    return 1 + (uniform[:, None] > cdf).sum(axis=1)
+
+
+def simulate_study(n_participants: int = 25, gaits_per_gender: int = 5, seed: int = 0, *,
+                   model: ParticipantModel | None = None, gaits: SimulatedGaits | None = None,
+                   source: str = "walker", study: str = "simulated", motion_names: bool = True) -> SimulatedStudy:
+    """Simulate a study: each of ``n_participants`` judges ``gaits_per_gender`` other gaits of their gender.
+
+    ``gaits_per_gender`` is capped by the number of other participants of that gender. With
+    ``motion_names`` the answers name each gait's motion file ``<id>.bvh`` (see `write_motions`).
+    The paper's size is about 25 participants × 5 comparisons = 125 answers per question.
+    """
+    model = model or ParticipantModel()
+    gaits = gaits or make_gaits(n_participants, seed, source=source, model=model)
+    n = len(gaits.ids)
+    if gaits_per_gender < 1:
+        raise GaitwebError(f"gaits_per_gender must be at least 1, got {gaits_per_gender}")
+    rng = np.random.default_rng([seed, 1])
+    judges, references = [], []
+    for p in range(n):
+        pool = np.flatnonzero((gaits.genders == gaits.genders[p]) & (np.arange(n) != p))
+        chosen = rng.permutation(pool)[:gaits_per_gender]
+        judges.extend([p] * len(chosen))
+        references.extend(chosen)
+    if not judges:
+        raise GaitwebError("no participant has another gait of their gender to judge")
+    judge, reference = np.array(judges), np.array(references)
+    same_gender = gaits.genders[:, None] == gaits.genders[None, :]
+    distances = np.linalg.norm(gaits.embedding[:, None, :] - gaits.embedding[None, :, :], axis=-1)
+    pair_distances = distances[same_gender & ~np.eye(n, dtype=bool)]
+    scale = float(np.std(pair_distances))
+    threshold = float(np.quantile(pair_distances, model.threshold_quantile))
+    sensitivity = rng.lognormal(0.0, model.sensitivity_sd, n)
+    bias = rng.normal(model.side_bias, model.side_bias_sd, n)
+    trials = len(judge)
+    perceived = np.maximum(distances[judge, reference] + rng.normal(0.0, model.distance_noise * scale, trials), 0.0)
+    eta_q2 = model.slope * sensitivity[judge] * (threshold - perceived) / scale
+    eta_q1 = model.q1_weight * eta_q2 + rng.normal(0.0, model.q1_noise, trials)
+    own_left = rng.random(trials) < 0.5
+    cuts = np.asarray(model.cutpoints, dtype=float)
+    frames = []
+    for question, eta in (("Q1", eta_q1), ("Q2", eta_q2)):
+        screen = np.where(own_left, eta, -eta) - bias[judge]
+        raw = _ordered_logit_draw(screen, cuts, rng.random(trials))
+        lapsed = rng.random(trials) < model.lapse
+        raw = np.where(lapsed, rng.integers(1, 8, trials), raw)
+        times = np.exp(np.log(model.rt_median_s) - model.rt_speedup * np.abs(screen)
+                       + rng.normal(0.0, model.rt_sd_log, trials))
+        frames.append(pd.DataFrame({
+            "participant": np.asarray(gaits.ids)[judge], "reference": np.asarray(gaits.ids)[reference],
+            "study": study, "question": question, "response": raw, "own_side": np.where(own_left, "left", "right"),
+            "gender": gaits.genders[judge], "reference_gender": gaits.genders[reference],
+            "response_time_s": np.round(times, 3), "trial": np.arange(trials),
+            "_latent": eta, "_lapsed": lapsed}))
+    answers = pd.concat(frames, ignore_index=True).sort_values(["participant", "trial", "question"], kind="stable")
+    answers["trial"] = answers.groupby("participant")["trial"].rank(method="dense").astype(int)
+    if motion_names:
+        answers["motion"] = answers["participant"] + ".bvh"
+        answers["reference_motion"] = answers["reference"] + ".bvh"
+    truth = answers[["participant", "reference", "question", "_latent", "_lapsed"]].rename(
+        columns={"_latent": "latent", "_lapsed": "lapsed"}).reset_index(drop=True)
+    truth["distance"] = np.tile(distances[judge, reference], 2)[answers.index]
+    truth["perceived_distance"] = np.tile(perceived, 2)[answers.index]
+    answers = answers.drop(columns=["_latent", "_lapsed"]).reset_index(drop=True)
+    return SimulatedStudy(answers, truth, gaits, model)
+
+
+def power_curve(participant_counts: Sequence[int], *, gaits_per_gender: int = 5, seed: int = 0,
+                model: ParticipantModel | None = None, classifier=None, protocol: str = "grouped",
+                features: str = "descriptor", n_splits: int = 4, n_repeats: int = 3, n_boot: int = 200,
+                target_f1: float | None = None, source: str = "walker") -> pd.DataFrame:
+    """Grouped-CV F1 of the pair classifier on simulated studies of growing size.
+
+    For each participant count a fresh study is simulated (same ``seed``, so smaller studies are not
+    nested in larger ones), its labelled pairs (paper rule) are evaluated with
+    `analysis.evaluation.cross_validate_pairs` under ``protocol`` and summarized with `class_report`.
+    ``reaches_target`` says whether the lower 95 % bound of the macro F1 reaches ``target_f1``.
+    """
+    from .classifier import PairClassifier
+    from .evaluation import PairData, class_report, cross_validate_pairs
+
+    classifier = classifier or PairClassifier()
+    rows = []
+    for count in participant_counts:
+        simulated = simulate_study(count, gaits_per_gender, seed, model=model, source=source)
+        web = simulated.web()
+        index = {gait_id: i for i, gait_id in enumerate(simulated.gaits.ids)}
+        labelled = web.labelled_pairs()
+        pairs = np.array([(index[i], index[j]) for i, j, _ in labelled], dtype=int).reshape(-1, 2)
+        labels = np.array([lab for _, _, lab in labelled], dtype=int)
+        row = {"n_participants": count, "n_answers": len(simulated.answers), "n_labelled": len(labels),
+               "n_similar": int((labels == -1).sum()), "n_dissimilar": int((labels == 1).sum())}
+        data = PairData(simulated.gaits.features(features, seed=seed), pairs, labels, simulated.gaits.ids)
+        report = class_report(cross_validate_pairs(classifier, data, protocol, n_splits=n_splits,
+                                                   n_repeats=n_repeats, seed=seed), n_boot=n_boot, seed=seed)
+        for name, key in (("macro avg", "macro"), ("similar", "similar"), ("dissimilar", "dissimilar")):
+            row[f"f1_{key}"] = float(report.loc[name, "f1"])
+            row[f"f1_{key}_lo"] = float(report.loc[name, "f1_lo"])
+            row[f"f1_{key}_hi"] = float(report.loc[name, "f1_hi"])
+        row["test_pairs_per_trial"] = float(report.loc["macro avg", "support"])
+        if target_f1 is not None:
+            row["reaches_target"] = row["f1_macro_lo"] >= target_f1
+        rows.append(row)
+    return pd.DataFrame(rows)
