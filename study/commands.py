@@ -1,7 +1,169 @@
-"""Command-line commands of the study wing: ``gaitweb study …``, ``serve`` and ``demo``."""
+"""Command-line commands of the study wing: ``gaitweb study …`` and ``gaitweb serve``.
+
+Every command works on the app's database (instance folder, or ``GAITWEB_DATABASE_URL``); user errors
+are ``GaitwebError``s, which the ``gaitweb`` shell prints on one line with exit code 2.
+"""
 
 from __future__ import annotations
 
-import click
+import csv
+from pathlib import Path
 
-commands: list[click.Command] = []
+import click
+from sqlalchemy import select
+
+from motion.errors import GaitwebError
+
+from . import db, exports, jobs, operations
+from .models import Participant, Study
+
+
+def _app(instance: str | None):
+    from .app import create_app
+
+    return create_app({"INSTANCE_PATH": instance, "RESUME_JOBS": False} if instance else {"RESUME_JOBS": False})
+
+
+def _study(session, name: str) -> Study:
+    study = session.scalar(select(Study).where(Study.name == name))
+    if study is None:
+        raise GaitwebError(f"no study called {name!r}")
+    return study
+
+
+@click.group("study")
+@click.option("--instance", type=click.Path(file_okay=False), envvar="GAITWEB_INSTANCE_PATH",
+              help="Instance folder (database, uploads, secrets); default ./instance.")
+@click.pass_context
+def study_group(ctx: click.Context, instance: str | None) -> None:
+    """Run a perceptual study: accounts, participants, walks, stimuli, invitations, exports."""
+    ctx.obj = _app(instance)
+
+
+@study_group.command("create-admin")
+@click.argument("username")
+@click.password_option(prompt="Password (at least 10 characters)")
+@click.pass_obj
+def create_admin(app, username: str, password: str) -> None:
+    """Create a researcher account."""
+    with app.app_context():
+        operations.create_admin(db.session(), username, password)
+    click.echo(f"created researcher {username}")
+
+
+@study_group.command("create")
+@click.argument("name")
+@click.option("--seed", type=int, default=0, show_default=True)
+@click.option("--same-gender/--any-gender", default=True, show_default=True)
+@click.option("--pairs", "n_2afc_pairs", type=int, default=4, show_default=True, help="2AFC pairs in section 1")
+@click.option("--cycles-per-clip", type=int, default=3, show_default=True)
+@click.option("--catch-trials", type=int, default=0, show_default=True)
+@click.option("--repeat-trials", type=int, default=0, show_default=True)
+@click.option("--completion-code", default="")
+@click.option("--completion-url", default="")
+@click.pass_obj
+def create(app, name: str, **settings) -> None:
+    """Create a study."""
+    with app.app_context():
+        study = operations.create_study(db.session(), {"name": name, **settings})
+        click.echo(f"created study {study.name!r} (id {study.id})")
+
+
+@study_group.command("import-participants")
+@click.argument("study_name")
+@click.argument("csv_path", type=click.Path(exists=True, dir_okay=False, path_type=Path))
+@click.pass_obj
+def import_participants(app, study_name: str, csv_path: Path) -> None:
+    """Import participants from a CSV (all rows or none; every bad row is named)."""
+    with app.app_context():
+        s = db.session()
+        added = operations.import_participants(s, _study(s, study_name), csv_path.read_text(encoding="utf-8-sig"),
+                                               str(csv_path), base=csv_path.parent)
+    click.echo(f"imported {added} participant(s)")
+
+
+@study_group.command("upload-walk")
+@click.argument("study_name")
+@click.argument("code")
+@click.argument("walk", type=click.Path(exists=True, dir_okay=False, path_type=Path))
+@click.option("--asf", type=click.Path(exists=True, dir_okay=False, path_type=Path))
+@click.pass_obj
+def upload_walk(app, study_name: str, code: str, walk: Path, asf: Path | None) -> None:
+    """Check and attach a participant's walk (BVH, AMC with --asf, or a Kinect export)."""
+    with app.app_context():
+        s = db.session()
+        study = _study(s, study_name)
+        person = s.scalar(select(Participant).where(Participant.study_id == study.id, Participant.code == code))
+        if person is None:
+            raise GaitwebError(f"study {study_name!r} has no participant {code!r}")
+        report = operations.attach_walk(s, person, walk, Path(app.config["DATA_DIR"]), asf)
+    click.echo(f"{code}: {report['cycles']} cycles, {report['duration_s']} s, {len(report['warnings'])} warning(s)")
+    for warning in report["warnings"]:
+        click.echo(f"  warning: {warning}")
+
+
+@study_group.command("generate-stimuli")
+@click.argument("study_name")
+@click.pass_obj
+def generate_stimuli(app, study_name: str) -> None:
+    """Plan the trials (once) and render every missing pair video (resumable: rerun after a stop)."""
+    with app.app_context():
+        s = db.session()
+        study = _study(s, study_name)
+        n = operations.plan(s, study)
+        job = jobs.create_stimuli_job(s, study)
+    jobs.run(app, job.id)
+    with app.app_context():
+        job = db.session().get(type(job), job.id)
+        if job.status != "done":
+            raise GaitwebError(f"stimuli of {study_name!r}: {job.message or job.status}")
+    click.echo(f"{n} trials, {job.done} videos ready")
+
+
+@study_group.command("invite")
+@click.argument("study_name")
+@click.option("--base-url", required=True, help="Public address of the app, e.g. https://study.example.org")
+@click.option("--out", type=click.Path(dir_okay=False, path_type=Path), required=True)
+@click.option("--reissue-started", is_flag=True, help="Also replace links of participants who started")
+@click.pass_obj
+def invite(app, study_name: str, base_url: str, out: Path, reissue_started: bool) -> None:
+    """Write invitation links (code,url) to a CSV; earlier links of those participants stop working."""
+    with app.app_context():
+        s = db.session()
+        rows = operations.issue_invitations(s, _study(s, study_name), base_url, reissue_started)
+    with out.open("w", newline="") as handle:
+        writer = csv.DictWriter(handle, fieldnames=["code", "url"])
+        writer.writeheader()
+        writer.writerows(rows)
+    click.echo(f"{len(rows)} invitation(s) written to {out}")
+
+
+@study_group.command("export")
+@click.argument("study_name")
+@click.argument("out", type=click.Path(dir_okay=False, path_type=Path))
+@click.option("--what", type=click.Choice(["responses", "gaitweb"]), default="responses", show_default=True)
+@click.pass_obj
+def export(app, study_name: str, out: Path, what: str) -> None:
+    """Export the tidy responses CSV, or the gait-web (.csv, .json or .graphml by OUT's extension)."""
+    with app.app_context():
+        s = db.session()
+        study = _study(s, study_name)
+        if what == "responses":
+            exports.tidy_responses(s, study).to_csv(out, index=False)
+        else:
+            exports.write_gaitweb(s, study, out)
+    click.echo(f"wrote {out}")
+
+
+@click.command("serve")
+@click.option("--port", type=int, default=5000, show_default=True)
+@click.option("--instance", type=click.Path(file_okay=False), envvar="GAITWEB_INSTANCE_PATH")
+def serve(port: int, instance: str | None) -> None:
+    """Development server on 127.0.0.1 (production: see docs/study.md for the gunicorn command)."""
+    from .app import create_app
+
+    app = create_app({"INSTANCE_PATH": instance} if instance else None)
+    app.run(host="127.0.0.1", port=port, threaded=True)
+
+
+commands: list[click.Command] = [study_group, serve]

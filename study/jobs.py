@@ -79,7 +79,7 @@ def run(app: Flask, job_id: int) -> None:
         job = s.get(Job, job_id)
         study = s.get(Study, job.study_id)
         people = {p.code: p for p in study.participants}
-        trials = s.scalars(select(Trial).join(Participant).where(Participant.study_id == study.id)
+        trials = s.scalars(select(Trial).join(Participant, Trial.participant_id == Participant.id).where(Participant.study_id == study.id)
                            .order_by(Trial.id)).all()
         context = pipeline.RenderContext(
             walks={p.code: (p.walk_path, (p.walk_report or {}).get("asf")) for p in people.values() if p.walk_path},

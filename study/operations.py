@@ -230,7 +230,7 @@ def exclude(db: Session, participant: Participant, reason: str) -> None:
 def plan(db: Session, study: Study) -> int:
     """Create every participant's trials (once; before anyone has started). Returns the trial count."""
     if study.planned_at is not None:
-        return db.scalar(select(func.count()).select_from(Trial).join(Participant)
+        return db.scalar(select(func.count()).select_from(Trial).join(Participant, Trial.participant_id == Participant.id)
                          .where(Participant.study_id == study.id))
     people = [p for p in study.participants if p.withdrawn_at is None]
     missing = [p.code for p in people if not p.excluded and not p.walk_path]

@@ -1,0 +1,154 @@
+"""The participant's path through the survey with Flask's test client: link → consent → demographics →
+instructions → trials → completion; idempotent saves, audit of changes, resume, decline, withdrawal."""
+
+from __future__ import annotations
+
+import pytest
+from sqlalchemy import func, select
+from study_support import build_study, csrf_of, enter, make_config
+
+from study import create_app, db
+from study.models import Participant, Response, ResponseAudit, Trial
+
+
+@pytest.fixture
+def app(tmp_path):
+    return create_app(make_config(tmp_path))
+
+
+@pytest.fixture
+def study(app):
+    return build_study(app, [("A", "female"), ("B", "female"), ("C", "female")], n_2afc_pairs=2,
+                       completion_code="DONE-123", completion_url="https://app.prolific.com/submissions/complete?cc={code}")
+
+
+def trials_of(app, code: str) -> list[Trial]:
+    with app.app_context():
+        person = db.session().scalar(select(Participant).where(Participant.code == code))
+        return list(person.trials)
+
+
+def answer(client, token: str, trial: Trial, question: str, value: int, key: str):
+    return client.post("/api/answers", json={"trial_id": trial.id, "question": question, "value": value,
+                                             "idempotency_key": key, "response_time_ms": 1500},
+                       headers={"X-CSRFToken": token})
+
+
+def count(app, table) -> int:
+    with app.app_context():
+        return db.session().scalar(select(func.count()).select_from(table))
+
+
+def test_link_is_exchanged_for_a_session_and_a_clean_url(app, study):
+    _, links = study
+    client = app.test_client()
+    response = client.get(links["A"].replace("http://localhost", ""))
+    assert response.status_code == 302 and response.headers["Location"] == "/p/"
+    assert "session=" in response.headers["Set-Cookie"]
+    assert client.get("/p/").headers["Location"] == "/p/consent"
+
+
+def test_full_path_to_completion(app, study):
+    _, links = study
+    client = app.test_client()
+    token = enter(client, links["A"])
+    trials = trials_of(app, "A")
+    assert [t.kind for t in trials].count("2afc") == 2 and len(trials) == 4
+    early = client.post("/api/finish", headers={"X-CSRFToken": token})
+    assert early.status_code == 400 and "missing" in early.json["message"]
+    assert client.get("/p/complete").headers["Location"] == "/p/trial"
+    for n, trial in enumerate(trials):
+        page = client.get("/p/trial")
+        assert f"Video {n + 1} of 4" in page.text and f'data-trial-id="{trial.id}"' in page.text
+        for question in trial.questions:
+            value = 2 if question == "choice" else 6
+            assert answer(client, token, trial, question, value, f"key-{trial.id}-{question}").status_code == 200
+    assert "All 4 videos answered" in client.get("/p/trial").text
+    done = client.post("/api/finish", headers={"X-CSRFToken": token})
+    assert done.json == {"finished": True, "completion_code": "DONE-123",
+                         "redirect": "https://app.prolific.com/submissions/complete?cc=DONE-123"}
+    assert "DONE-123" in client.get("/p/complete").text
+    assert count(app, Response) == 2 + 2 * 2
+
+
+def test_double_submit_and_retries_never_duplicate_and_changes_are_audited(app, study):
+    _, links = study
+    client = app.test_client()
+    token = enter(client, links["B"])
+    pair = next(t for t in trials_of(app, "B") if t.kind == "pair")
+    for _ in range(3):  # retries of one answer carry the same key
+        assert answer(client, token, pair, "q1", 3, "same-key-1").status_code == 200
+    assert count(app, Response) == 1 and count(app, ResponseAudit) == 0
+    assert answer(client, token, pair, "q1", 5, "second-key").json["value"] == 5  # changed on going back
+    assert answer(client, token, pair, "q1", 5, "second-key").status_code == 200
+    with app.app_context():
+        s = db.session()
+        assert s.scalar(select(Response.value)) == 5
+        audit = s.scalars(select(ResponseAudit)).all()
+        assert [(a.old_value, a.new_value, a.question) for a in audit] == [(3, 5, "q1")]
+
+
+def test_resume_exactly_where_stopped_from_another_device(app, study):
+    _, links = study
+    first = app.test_client()
+    token = enter(first, links["C"])
+    trials = trials_of(app, "C")
+    answer(first, token, trials[0], "choice", 1, "k-resume-0")
+    answer(first, token, trials[1], "choice", 2, "k-resume-1")
+    answer(first, token, trials[2], "q1", 4, "k-resume-2")  # the third trial is half answered
+    other_device = app.test_client()
+    page = other_device.get(links["C"].replace("http://localhost", ""), follow_redirects=True)
+    assert f'data-trial-id="{trials[2].id}"' in page.text
+    assert 'name="q1" value="4" checked' in page.text  # the saved answer is shown again
+    back = other_device.get("/p/trial?position=0")
+    assert f'data-trial-id="{trials[0].id}"' in back.text
+    skip_ahead = other_device.get("/p/trial?position=3")
+    assert f'data-trial-id="{trials[2].id}"' in skip_ahead.text
+    assert other_device.get("/p/trial?position=99").status_code == 404
+
+
+def test_declining_consent_stores_only_the_refusal(app, study):
+    _, links = study
+    client = app.test_client()
+    page = client.get(links["A"].replace("http://localhost", ""), follow_redirects=True)
+    response = client.post("/p/consent", data={"consent": "decline", "csrf_token": csrf_of(page.text)})
+    assert "chose not to take part" in response.text
+    with app.app_context():
+        person = db.session().scalar(select(Participant).where(Participant.code == "A"))
+        assert person.consent is False and person.reported_gender is None and person.reported_age is None
+    assert client.get("/p/").status_code == 404  # the session is gone
+    assert client.get(links["A"].replace("http://localhost", "")).status_code == 404
+
+
+def test_demographics_are_validated(app, study):
+    _, links = study
+    client = app.test_client()
+    token = csrf_of(client.get(links["A"].replace("http://localhost", ""), follow_redirects=True).text)
+    client.post("/p/consent", data={"consent": "agree", "csrf_token": token})
+    bad = client.post("/p/demographics", data={"gender": "robot", "age": "7", "csrf_token": token})
+    assert bad.status_code == 400 and "choose one of the options" in bad.text and "18 to 120" in bad.text
+    with app.app_context():
+        assert db.session().scalar(select(Participant.reported_age).where(Participant.code == "A")) is None
+
+
+def test_withdrawal_deletes_answers_and_gaitweb_edges(app, study):
+    _, links = study
+    a, b = app.test_client(), app.test_client()
+    token_a, token_b = enter(a, links["A"]), enter(b, links["B"])
+    for trial in trials_of(app, "A"):
+        for q in trial.questions:
+            answer(a, token_a, trial, q, 2 if q == "choice" else 3, f"a-{trial.id}-{q}")
+    with app.app_context():
+        ids = dict(db.session().execute(select(Participant.code, Participant.id)).all())
+    b_about_a = next(t for t in trials_of(app, "B") if t.kind == "pair" and t.other_id == ids["A"])
+    b_about_c = next(t for t in trials_of(app, "B") if t.kind == "pair" and t.other_id == ids["C"])
+    answer(b, token_b, b_about_a, "q2", 6, "b-about-a")
+    answer(b, token_b, b_about_c, "q2", 6, "b-about-c")
+    assert a.post("/p/withdraw", data={"csrf_token": token_a}).status_code == 200
+    with app.app_context():
+        s = db.session()
+        left = s.execute(select(Response.participant_id, Response.trial_id)).all()
+        person = s.scalar(select(Participant).where(Participant.code == "A"))
+        assert person.withdrawn_at is not None and person.token_hash is None
+    assert [trial for _, trial in left] == [b_about_c.id]  # A's answers and B's edge about A are gone
+    assert a.get("/p/").status_code == 404
