@@ -1,0 +1,229 @@
+"""Foot contacts, foot skate and foot planting (two-bone leg IK), vectorized over frames.
+
+A foot point (ankle or toe) is in contact when it is within ``height_tol`` of its own low height in the
+clip (5th percentile, robust to a glitch) and its horizontal speed is below ``speed_tol``. Foot skate is
+measured at each foot's ball (the toe joint; the ankle where there is none, since the ankle legitimately
+moves while the heel rolls and rises): the horizontal extent it covers during one contact interval (the
+largest distance between two of its positions in the interval).
+Planting pins, on every contact frame, the toe (or, while only the heel is down, the ankle) at the mean
+position of its contact interval, by rotating hip and knee analytically; the foot keeps its world
+orientation, and the correction fades in and out over a few frames around each interval.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.ndimage import binary_closing, gaussian_filter1d, label
+from scipy.spatial.transform import Rotation
+
+from motion import Motion
+from motion.errors import GaitwebError
+
+from .cycle import normalize_quaternions
+
+HEIGHT_TOL = 0.03
+SPEED_TOL = 0.5
+FADE_S = 0.1
+SIDES = ("left", "right")
+
+
+@dataclass(frozen=True)
+class Contact:
+    """One contact interval of a foot point: frames ``start`` .. ``stop - 1``."""
+
+    side: str
+    point: str
+    start: int
+    stop: int
+
+
+def horizontal_speed(points: np.ndarray, fps: float) -> np.ndarray:
+    """Horizontal speed (F,) of a trajectory (F, 3), central differences."""
+    if len(points) < 2:
+        return np.zeros(len(points))
+    return np.linalg.norm(np.gradient(points[:, [0, 2]], axis=0), axis=1) * fps
+
+
+def contact_mask(points: np.ndarray, fps: float, height_tol: float = HEIGHT_TOL,
+                 speed_tol: float = SPEED_TOL) -> np.ndarray:
+    """Frames (F,) where a foot point is down: low and slow; one-frame gaps are closed."""
+    low = points[:, 1] < np.nanpercentile(points[:, 1], 5) + height_tol
+    mask = low & (horizontal_speed(points, fps) < speed_tol)
+    return binary_closing(mask, structure=np.ones(3), border_value=0) | mask
+
+
+def foot_points(motion: Motion) -> dict[tuple[str, str], int]:
+    """Joint indices of the foot points the skeleton has: (side, "ankle" | "toe") → joint."""
+    sk = motion.skeleton
+    return {(side, point): sk.canonical[f"{side}_{point}"]
+            for side in SIDES for point in ("ankle", "toe") if f"{side}_{point}" in sk.canonical}
+
+
+def skate_points(motion: Motion) -> dict[tuple[str, str], int]:
+    """The point of each foot at which skate is measured: the toe, or the ankle where there is no toe."""
+    points = foot_points(motion)
+    return {(side, point): j for (side, point), j in points.items()
+            if point == "toe" or (side, "toe") not in points}
+
+
+def contacts(motion: Motion, height_tol: float = HEIGHT_TOL, speed_tol: float = SPEED_TOL) -> list[Contact]:
+    """Every contact interval of each foot's skate point."""
+    positions = motion.world_positions()
+    found = []
+    for (side, point), j in skate_points(motion).items():
+        labels, n = label(contact_mask(positions[:, j], motion.fps, height_tol, speed_tol))
+        for k in range(1, n + 1):
+            frames = np.flatnonzero(labels == k)
+            found.append(Contact(side, point, int(frames[0]), int(frames[-1]) + 1))
+    return found
+
+
+def horizontal_extent(points: np.ndarray) -> float:
+    """Largest horizontal distance between two of the points (n, 3)."""
+    xz = points[:, [0, 2]]
+    return float(np.max(np.linalg.norm(xz[:, None] - xz[None], axis=-1))) if len(xz) > 1 else 0.0
+
+
+def foot_skate(motion: Motion, height_tol: float = HEIGHT_TOL, speed_tol: float = SPEED_TOL) -> dict:
+    """Foot skate figures in metres: the largest and mean horizontal extent over contact intervals."""
+    positions = motion.world_positions()
+    index = skate_points(motion)
+    extents = [horizontal_extent(positions[c.start:c.stop, index[(c.side, c.point)]])
+               for c in contacts(motion, height_tol, speed_tol)]
+    return {"max_m": max(extents, default=0.0), "mean_m": float(np.mean(extents)) if extents else 0.0,
+            "contacts": len(extents)}
+
+
+def _unit(v: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    norm = np.linalg.norm(v, axis=-1, keepdims=True)
+    return v / np.maximum(norm, 1e-12), norm[..., 0]
+
+
+def _angle(u: np.ndarray, v: np.ndarray) -> np.ndarray:
+    return np.arccos(np.clip(np.sum(u * v, axis=-1), -1.0, 1.0))
+
+
+def two_bone_ik(motion: Motion, hip: int, knee: int, ankle: int, targets: np.ndarray) -> np.ndarray:
+    """Local rotations (F, J, 4) with hip and knee turned so the ankle reaches ``targets`` (F, 3) where
+    reachable (else as near as the leg's length allows); the ankle keeps its world orientation."""
+    sk = motion.skeleton
+    if sk.parents[knee] != hip or sk.parents[ankle] != knee:
+        raise GaitwebError(f"leg IK needs hip → knee → ankle as direct parents ({sk.names[hip]}, "
+                           f"{sk.names[knee]}, {sk.names[ankle]})")
+    pos, glob = motion.world_positions(), motion.global_rotation_matrices()
+    a, b, c = pos[:, hip], pos[:, knee], pos[:, ankle]
+    u_ab, l_ab = _unit(b - a)
+    u_cb, l_cb = _unit(b - c)
+    u_ac, _ = _unit(c - a)
+    u_at, l_at = _unit(targets - a)
+    l_at = np.clip(l_at, 0.02, l_ab + l_cb - 1e-4)
+    ac_ab_0, ba_bc_0, ac_at_0 = _angle(u_ac, u_ab), _angle(-u_ab, -u_cb), _angle(u_ac, u_at)
+    ac_ab_1 = np.arccos(np.clip((l_cb ** 2 - l_ab ** 2 - l_at ** 2) / (-2 * l_ab * l_at), -1, 1))
+    ba_bc_1 = np.arccos(np.clip((l_at ** 2 - l_ab ** 2 - l_cb ** 2) / (-2 * l_ab * l_cb), -1, 1))
+    axis0, n0 = _unit(np.cross(u_ac, u_ab))
+    axis0[n0 < 1e-6] = [1.0, 0.0, 0.0]
+    axis1, _ = _unit(np.cross(u_ac, u_at))
+    r0 = Rotation.from_rotvec(axis0 * (ac_ab_1 - ac_ab_0)[:, None])
+    r1 = Rotation.from_rotvec(axis0 * (ba_bc_1 - ba_bc_0)[:, None])
+    r2 = Rotation.from_rotvec(axis1 * ac_at_0[:, None])
+    g_hip = r2 * r0 * Rotation.from_matrix(glob[:, hip])
+    g_knee = r2 * r0 * r1 * Rotation.from_matrix(glob[:, knee])
+    g_parent = Rotation.from_matrix(glob[:, sk.parents[hip]])
+    rotations = motion.rotations.copy()
+    rotations[:, hip] = (g_parent.inv() * g_hip).as_quat()
+    rotations[:, knee] = (g_hip.inv() * g_knee).as_quat()
+    rotations[:, ankle] = (g_knee.inv() * Rotation.from_matrix(glob[:, ankle])).as_quat()
+    return normalize_quaternions(rotations)
+
+
+def _fade(mask: np.ndarray, n_fade: int) -> np.ndarray:
+    """1 on the mask, falling linearly to 0 over ``n_fade`` frames on each side of it."""
+    if not mask.any():
+        return np.zeros(len(mask))
+    frames = np.arange(len(mask))
+    on = np.flatnonzero(mask)
+    nearest = np.abs(frames[:, None] - on[None]).min(axis=1)
+    return np.clip(1.0 - nearest / (n_fade + 1), 0.0, 1.0)
+
+
+def _pin_targets(positions: np.ndarray, motion: Motion, side: str, index: dict,
+                 height_tol: float, speed_tol: float) -> tuple[np.ndarray, np.ndarray]:
+    """Ankle targets (F, 3) and their weights (F,) for one leg.
+
+    A stance is the union of the ankle's and the toe's contact frames (short gaps closed). While only the
+    heel is down the ankle is held where it touched down; from the first frame the toe is down the toe is
+    held where it lands (given the held heel). Around a stance the correction offset fades out while the
+    foot keeps its own velocity, so lift-off and touch-down are not dragged. The vertical stays as blended."""
+    F = motion.n_frames
+    n_fade = max(1, int(round(FADE_S * motion.fps)))
+    ankle = index[(side, "ankle")]
+    toe = index.get((side, "toe"))
+    down = {point: contact_mask(positions[:, j], motion.fps, height_tol, speed_tol)
+            for point, j in (("ankle", ankle), ("toe", toe)) if j is not None}
+    toe_down = down.get("toe", np.zeros(F, dtype=bool))
+    stance = binary_closing(down["ankle"] | toe_down, structure=np.ones(2 * n_fade + 1), border_value=0)
+    stance |= down["ankle"] | toe_down
+    anchor = np.full((F, 3), np.nan)
+    stances, n = label(stance)
+    for k in range(1, n + 1):
+        frames = np.flatnonzero(stances == k)
+        on_toe = frames[toe_down[frames]]
+        heel_end = on_toe[0] if len(on_toe) else frames[-1] + 1
+        heel = frames[frames < heel_end]
+        held_ankle = positions[heel[0], ankle] if len(heel) else None
+        anchor[heel] = held_ankle
+        if len(on_toe):
+            first = on_toe[0]
+            lever = positions[first, toe] - positions[first, ankle]
+            held_toe = held_ankle + lever if held_ankle is not None else positions[first, toe]
+            toe_frames = frames[frames >= first]
+            anchor[toe_frames] = held_toe + positions[toe_frames, ankle] - positions[toe_frames, toe]
+    pinned = ~np.isnan(anchor[:, 0])
+    weights = _fade(pinned, n_fade)
+    if not pinned.any():
+        return positions[:, ankle].copy(), weights
+    held = np.flatnonzero(pinned)
+    offset = (anchor - positions[:, ankle])[held[np.abs(np.arange(F)[:, None] - held[None]).argmin(axis=1)]]
+    offset[:, 1] = 0.0
+    return positions[:, ankle] + weights[:, None] * offset, weights
+
+
+def stance_velocity_correction(motion: Motion, height_tol: float = HEIGHT_TOL,
+                               speed_tol: float = SPEED_TOL) -> np.ndarray:
+    """Horizontal root velocity change (F, 3), m/s, that would stop the feet that are down: minus the mean
+    velocity of the down foot points, smoothed over ``FADE_S``, zero on frames with no foot down. Adding
+    it makes the body travel as far as its stance legs carry it, so IK only has residuals to fix."""
+    positions = motion.world_positions()
+    velocity = np.gradient(positions, axis=0) * motion.fps
+    total = np.zeros((motion.n_frames, 3))
+    count = np.zeros(motion.n_frames)
+    for (_, _), j in foot_points(motion).items():
+        down = contact_mask(positions[:, j], motion.fps, height_tol, speed_tol)
+        total[down] -= velocity[down, j]
+        count += down
+    correction = np.where(count[:, None] > 0, total / np.maximum(count, 1)[:, None], 0.0)
+    correction[:, 1] = 0.0
+    return gaussian_filter1d(correction, sigma=FADE_S * motion.fps / 2, axis=0, mode="nearest")
+
+
+def plant_feet(motion: Motion, height_tol: float = HEIGHT_TOL, speed_tol: float = SPEED_TOL) -> Motion:
+    """The motion with its stance feet pinned by leg IK (rotational motions with hips, knees, ankles)."""
+    sk = motion.skeleton
+    index = foot_points(motion)
+    positions = motion.world_positions()
+    planted = motion
+    for side in SIDES:
+        if not sk.has(f"{side}_hip", f"{side}_knee", f"{side}_ankle"):
+            continue
+        hip, knee, ankle = sk.require(f"{side}_hip", f"{side}_knee", f"{side}_ankle")
+        targets, weights = _pin_targets(positions, motion, side, index, height_tol, speed_tol)
+        active = weights > 0
+        if not active.any():
+            continue
+        solved = two_bone_ik(planted, hip, knee, ankle, targets)
+        rotations = planted.rotations.copy()
+        rotations[active] = solved[active]
+        planted = planted.copy(rotations=rotations)
+    return planted

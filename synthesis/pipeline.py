@@ -1,0 +1,272 @@
+"""Query → similar set → blended cycle → personalized gait (paper sections 5.3, 6.3), with a report.
+
+Stages, each timed in the report: read the capture, low-pass filter it, cut it into gait cycles, describe
+it (24 numbers), classify it against every database walk in one vectorized call, weight the similar set
+by inverse standardized descriptor distance (the ``max_blend`` nearest of it), blend their phase-aligned
+cycles, close the loop, fit the skeleton to the person's proportions, plant the feet, write N cycles.
+When the classifier finds no similar walk the ``k_fallback`` nearest walks by descriptor are blended
+instead, and the report says so. ``dissimilar=True`` gives the most dissimilar walk instead (the one the
+classifier is surest is dissimilar), through the same fitting, planting and looping.
+"""
+
+from __future__ import annotations
+
+import os
+import time
+from contextlib import contextmanager
+from dataclasses import dataclass, field, replace
+from pathlib import Path
+from typing import Protocol
+
+import numpy as np
+
+from analysis.classifier import SIMILAR
+from analysis.descriptor import SimpleCycle, describe
+from motion import Motion, Skeleton
+from motion.errors import GaitwebError, NotEnoughDataError
+
+from .blend import blend_arrays, inverse_distance_weights
+from .cycle import PhaseCycle
+from .database import GaitDatabase, descriptor_distances
+from .feet import foot_skate, plant_feet, stance_velocity_correction
+from .proportions import adopt_skeleton, fit_to_capture
+
+OUTPUT_FPS = 60.0
+MAX_BLEND = 16
+K_FALLBACK = 5
+
+
+class SimilarityModel(Protocol):
+    """What synthesis needs of a trained pair classifier (``analysis.models.TrainedModel``)."""
+
+    def predict_similar(self, x_query: np.ndarray, X_database: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(labels (N,) with −1 similar / +1 dissimilar, probabilities (N,) of "similar")."""
+
+
+@dataclass
+class Timer:
+    """Wall-clock seconds per named stage."""
+
+    stages: dict[str, float] = field(default_factory=dict)
+
+    @contextmanager
+    def stage(self, name: str):
+        start = time.perf_counter()
+        try:
+            yield
+        finally:
+            self.stages[name] = self.stages.get(name, 0.0) + time.perf_counter() - start
+
+    @property
+    def total(self) -> float:
+        return sum(self.stages.values())
+
+
+@dataclass(frozen=True)
+class Query:
+    """A described capture: the (filtered) motion, its descriptor and its left-foot cycles."""
+
+    capture: Motion
+    filtered: Motion
+    descriptor: np.ndarray
+    n_cycles: int
+
+
+def read_query(query: Motion | str | os.PathLike, timer: Timer | None = None) -> Query:
+    """Load (when given a path), low-pass filter, cut into cycles and describe a capture."""
+    from motion.cycles import cycles
+    from motion.filters import lowpass
+    from motion.io import load
+
+    timer = timer or Timer()
+    with timer.stage("read"):
+        capture = query if isinstance(query, Motion) else load(query)
+    with timer.stage("filter"):
+        filtered = lowpass(capture)
+    with timer.stage("cycles"):
+        found = [SimpleCycle(c.foot, c.start_frame, c.end_frame) for c in cycles(filtered, foot="left")]
+    if not found:
+        raise NotEnoughDataError(f"{capture.source or 'query'}: no complete left-foot gait cycle in the capture")
+    with timer.stage("descriptor"):
+        descriptor = describe(filtered, cycles=found)
+    return Query(capture, filtered, descriptor, len(found))
+
+
+@dataclass(frozen=True)
+class Selection:
+    """The database walks to blend, their weights and how they were chosen."""
+
+    indices: np.ndarray
+    weights: np.ndarray
+    probabilities: np.ndarray
+    distances: np.ndarray
+    mode: str            # "similar", "fallback_nearest" or "most_dissimilar"
+    n_similar: int
+
+
+def select(x_query: np.ndarray, database: GaitDatabase, model: SimilarityModel, *, dissimilar: bool = False,
+           max_blend: int = MAX_BLEND, k_fallback: int = K_FALLBACK) -> Selection:
+    """Classify the query against every walk and choose what to blend (see the module docstring)."""
+    labels, probabilities = model.predict_similar(x_query, database.descriptors)
+    labels, probabilities = np.asarray(labels), np.asarray(probabilities, dtype=np.float64)
+    distances = database.distances(x_query)
+    similar = np.flatnonzero(labels == SIMILAR)
+    if dissimilar:
+        pool = np.flatnonzero(labels != SIMILAR)
+        pool = pool if len(pool) else np.arange(len(database))
+        best = pool[np.lexsort((-distances[pool], probabilities[pool]))[0]]
+        return Selection(np.array([best]), np.ones(1), probabilities, distances, "most_dissimilar", len(similar))
+    if len(similar):
+        chosen, mode = similar[np.argsort(distances[similar], kind="stable")[:max_blend]], "similar"
+    else:
+        chosen, mode = np.argsort(distances, kind="stable")[:k_fallback], "fallback_nearest"
+    return Selection(chosen, inverse_distance_weights(distances[chosen]), probabilities, distances, mode,
+                     len(similar))
+
+
+def blended_cycle(database: GaitDatabase, indices: np.ndarray, weights: np.ndarray) -> PhaseCycle:
+    """The closed (seamless) blend of database walks on the reference skeleton, root in metres."""
+    order = np.argsort(indices)
+    rows = np.asarray(indices)[order]
+    rot, root, duration = blend_arrays(database.rotations[rows], database.roots[rows], database.durations[rows],
+                                       np.asarray(weights)[order])
+    return PhaseCycle(database.skeleton, rot, root * database.skeleton.leg_length(), duration).closed()
+
+
+def fitted_skeleton(database: GaitDatabase, query: Query | None, skeleton: Skeleton | None) -> tuple[Skeleton, dict]:
+    """The output skeleton: ``skeleton`` when given, else the reference fitted to the capture's bones."""
+    if skeleton is not None:
+        fitted, leg_ratio = adopt_skeleton(database.skeleton, skeleton)
+        return fitted, {"source": "given skeleton", "leg_ratio": leg_ratio}
+    if query is None:
+        return database.skeleton, {"source": "reference skeleton", "leg_ratio": 1.0}
+    fitted, summary = fit_to_capture(database.skeleton, query.filtered)
+    return fitted, {"source": "capture bone lengths", **summary}
+
+
+def on_skeleton(cycle: PhaseCycle, skeleton: Skeleton) -> PhaseCycle:
+    """The cycle on another skeleton of the same topology, its root path scaled by the legs' ratio."""
+    ratio = skeleton.leg_length() / cycle.skeleton.leg_length()
+    return replace(cycle, skeleton=skeleton, root=cycle.root * ratio)
+
+
+def _tiled(rotations: np.ndarray, root: np.ndarray, stride: float, n_cycles: int, closing_frame: bool) -> tuple:
+    """``n_cycles`` copies of one cycle's frames (rotations (Fc, J, 4), root (Fc, 3)), each one stride further,
+    plus the first pose once more at the end when ``closing_frame``."""
+    per_cycle = len(rotations)
+    rot = np.concatenate([np.tile(rotations, (n_cycles, 1, 1))] + ([rotations[:1]] if closing_frame else []))
+    index = np.arange(len(rot)) // per_cycle
+    pos = np.concatenate([np.tile(root, (n_cycles, 1))] + ([root[:1]] if closing_frame else []))
+    pos[:, 2] += index * stride
+    return rot, pos
+
+
+def looped_motion(cycle: PhaseCycle, n_cycles: int, fps: float = OUTPUT_FPS) -> Motion:
+    """``n_cycles`` of a closed cycle with stance feet planted. First the root's horizontal travel is
+    corrected so that the stance feet stop (integrated over the cycle, the lateral drift removed so the walk
+    stays straight); then the residual is pinned by leg IK. Both are done on three copies of the cycle, so
+    every contact interval is whole, and the middle copy is tiled, which keeps the seam closed."""
+    per_cycle = cycle.frames_per_cycle(fps)
+    three = cycle.to_motion(3, fps)
+    middle = slice(per_cycle, 2 * per_cycle + 1)
+    step = stance_velocity_correction(three)[middle] / fps
+    shift = np.concatenate([np.zeros((1, 3)), np.cumsum((step[1:] + step[:-1]) / 2, axis=0)])
+    shift[:, 0] -= np.linspace(0.0, 1.0, per_cycle + 1) * shift[-1, 0]
+    root = three.root_positions[middle] + shift
+    stride = float(root[-1, 2] - root[0, 2])
+    root -= np.array([0.0, 0.0, root[0, 2]])
+    rotations = three.rotations[per_cycle:2 * per_cycle]
+    rot3, root3 = _tiled(rotations, root[:-1], stride, 3, closing_frame=True)
+    planted = plant_feet(three.copy(rotations=rot3, root_positions=root3))
+    rotations, roots = _tiled(planted.rotations[middle][:-1], root[:-1], stride, n_cycles, closing_frame=True)
+    motion = Motion(cycle.skeleton, fps, rotations=rotations, root_positions=roots, format="synthesis")
+    motion.meta.update({"cycle_frames": per_cycle, "cycle_duration_s": per_cycle / fps, "stride_m": stride})
+    return motion
+
+
+def seam_error(motion: Motion) -> dict:
+    """How far the last frame is from the first pose carried forward by the walked distance: joint
+    positions (m, largest) once the root's horizontal travel is removed."""
+    pos = motion.world_positions()
+    travel = (motion.root_positions[-1] - motion.root_positions[0]) * np.array([1.0, 0.0, 1.0])
+    return {"position_m": float(np.linalg.norm(pos[-1] - travel - pos[0], axis=1).max())}
+
+
+def jerk(motion: Motion) -> float:
+    """Mean magnitude of the third time derivative of the joint positions (m/s³), tracked joints only."""
+    pos = motion.world_positions()
+    if len(pos) < 4:
+        return float("nan")
+    third = np.diff(pos, n=3, axis=0) * motion.fps ** 3
+    return float(np.nanmean(np.linalg.norm(third, axis=-1)))
+
+
+def output_descriptor(motion: Motion) -> np.ndarray:
+    """Descriptor of a looped synthesized motion over its known cycles (each starts at a left toe-off)."""
+    per_cycle = motion.meta["cycle_frames"]
+    starts = range(0, motion.n_frames - per_cycle, per_cycle)
+    return describe(motion, cycles=[SimpleCycle("left", s, s + per_cycle) for s in starts])
+
+
+def synthesize(query: Motion | str | os.PathLike, database: GaitDatabase, model: SimilarityModel, *,
+               n_cycles: int = 4, dissimilar: bool = False, skeleton: Skeleton | None = None,
+               fps: float = OUTPUT_FPS, max_blend: int = MAX_BLEND, k_fallback: int = K_FALLBACK,
+               output: str | os.PathLike | None = None, quality: bool = True) -> tuple[Motion, dict]:
+    """The personalized (or most dissimilar) gait for a capture, written to ``output`` as BVH when given,
+    and the report (selection, weights, timings, quality figures)."""
+    from motion.io import save_bvh
+
+    if n_cycles < 1:
+        raise GaitwebError(f"--cycles must be at least 1, got {n_cycles}")
+    timer = Timer()
+    q = read_query(query, timer)
+    with timer.stage("classify"):
+        chosen = select(q.descriptor, database, model, dissimilar=dissimilar, max_blend=max_blend,
+                        k_fallback=k_fallback)
+    with timer.stage("blend"):
+        cycle = blended_cycle(database, chosen.indices, chosen.weights)
+    with timer.stage("retarget"):
+        target, proportions = fitted_skeleton(database, q, skeleton)
+        cycle = on_skeleton(cycle, target)
+    with timer.stage("plant_and_loop"):
+        motion = looped_motion(cycle, n_cycles, fps)
+        motion.source = f"synthesis({Path(str(q.capture.source or 'query')).name})"
+    if output is not None:
+        with timer.stage("write"):
+            save_bvh(motion, output)
+    report = {
+        "query": {"source": q.capture.source, "frames": q.capture.n_frames, "fps": q.capture.fps,
+                  "cycles": q.n_cycles, "warnings": list(q.capture.warnings), "descriptor": q.descriptor.tolist()},
+        "mode": chosen.mode,
+        "fallback_used": chosen.mode == "fallback_nearest",
+        "database": {"gaits": len(database), "similar": chosen.n_similar,
+                     "folder": str(database.folder) if database.folder else None},
+        "blend": [{"id": database.info[i]["id"], "weight": float(w), "probability_similar": float(chosen.probabilities[i]),
+                   "distance": float(chosen.distances[i])} for i, w in zip(chosen.indices, chosen.weights, strict=True)],
+        "similar_set": [{"id": database.info[i]["id"], "probability_similar": float(chosen.probabilities[i])}
+                        for i in np.flatnonzero(chosen.probabilities >= 0.5)][:100],
+        "cycle": {"duration_s": cycle.duration_s, "stride_m": cycle.stride, "n_cycles": n_cycles, "fps": fps},
+        "proportions": proportions,
+        "output": str(output) if output is not None else None,
+        "timings_s": {**{k: round(v, 6) for k, v in timer.stages.items()}, "total": round(timer.total, 6)},
+    }
+    if quality:
+        report["quality"] = quality_report(motion, q, database)
+    return motion, report
+
+
+def quality_report(motion: Motion, query: Query, database: GaitDatabase) -> dict:
+    """Output-vs-query figures: descriptor distance (against the nearest and the median database walk),
+    seam error, foot skate, jerk."""
+    x_out = output_descriptor(motion)
+    d_db = database.distances(query.descriptor)
+    to_query = float(descriptor_distances(query.descriptor, x_out[None], database.scale)[0])
+    return {
+        "descriptor_distance_to_query": to_query,
+        "nearest_database_distance": float(d_db.min()),
+        "median_database_distance": float(np.median(d_db)),
+        "nearer_than_median": bool(to_query < np.median(d_db)),
+        "seam": seam_error(motion),
+        "foot_skate": foot_skate(motion),
+        "jerk_m_s3": {"output": jerk(motion), "query": jerk(query.capture)},
+    }
