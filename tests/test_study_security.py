@@ -1,0 +1,238 @@
+"""One test per security rule of the study app; each fails if its rule is broken."""
+
+from __future__ import annotations
+
+import logging
+import threading
+
+import pytest
+import requests
+from itsdangerous import TimestampSigner
+from sqlalchemy import func, select
+from study_support import build_study, csrf_of, enter, make_config
+from werkzeug.serving import make_server
+
+from study import create_app, db, operations
+from study.app import ConfigError
+from study.models import Participant, Response, Trial
+
+READ_ONLY_GET = {"static", "index", "participant.invitation", "participant.platform_entry", "participant.home",
+                 "participant.consent", "participant.demographics", "participant.instructions",
+                 "participant.trial", "participant.video", "participant.complete", "researcher.login",
+                 "researcher.dashboard", "researcher.study_page", "researcher.export_responses",
+                 "researcher.export_gaitweb", "researcher.report", "researcher.model_card", "api.job_progress"}
+
+
+@pytest.fixture
+def app(tmp_path):
+    return create_app(make_config(tmp_path))
+
+
+@pytest.fixture
+def links(app):
+    return build_study(app, [("A", "female"), ("B", "female"), ("C", "female")], n_2afc_pairs=2)[1]
+
+
+def trial_of(app, code: str, kind: str = "pair") -> Trial:
+    with app.app_context():
+        person = db.session().scalar(select(Participant).where(Participant.code == code))
+        return next(t for t in person.trials if t.kind == kind)
+
+
+def responses(app) -> int:
+    with app.app_context():
+        return db.session().scalar(select(func.count()).select_from(Response))
+
+
+def sample_url(rule) -> str:
+    return rule.build({name: 1 if "id" in name else "csv" if name == "fmt" else "prolific" if name == "platform"
+                       else "x" * 24 for name in rule.arguments})[1]
+
+
+def login(app, client) -> None:
+    with app.app_context():
+        operations.create_admin(db.session(), "alice", "correct horse battery")
+    token = csrf_of(client.get("/r/login").text)
+    assert client.post("/r/login", data={"username": "alice", "password": "correct horse battery",
+                                         "csrf_token": token}).status_code == 302
+
+
+def test_csrf_is_required_on_every_post(app, links):
+    client = app.test_client()
+    enter(client, links["A"])
+    posts = [rule for rule in app.url_map.iter_rules() if "POST" in rule.methods]
+    assert len(posts) >= 15
+    for rule in posts:
+        response = client.post(sample_url(rule), data={"consent": "agree"})
+        assert response.status_code == 400, rule.rule
+        assert "CSRF" in response.text or response.json.get("error") == "csrf", rule.rule
+
+
+def test_csrf_token_survives_a_long_session_and_an_expired_one_loses_nothing(app, links, monkeypatch):
+    client = app.test_client()
+    token = enter(client, links["A"])
+    trial = trial_of(app, "A", "2afc")
+    real = TimestampSigner.get_timestamp
+    monkeypatch.setattr(TimestampSigner, "get_timestamp", lambda self: real(self) + 5 * 3600)  # 5 h later
+    ok = client.post("/api/answers", json={"trial_id": trial.id, "question": "choice", "value": 1,
+                                           "idempotency_key": "long-session"}, headers={"X-CSRFToken": token})
+    assert ok.status_code == 200
+    monkeypatch.setattr(TimestampSigner, "get_timestamp", lambda self: real(self) + 25 * 3600)  # expired
+    stale = client.post("/api/answers", json={"trial_id": trial.id, "question": "choice", "value": 2,
+                                              "idempotency_key": "after-expiry"}, headers={"X-CSRFToken": token})
+    assert stale.status_code == 400 and stale.json["error"] == "csrf"
+    retry = client.post("/api/answers", json={"trial_id": trial.id, "question": "choice", "value": 2,
+                                              "idempotency_key": "after-expiry"},
+                        headers={"X-CSRFToken": stale.json["csrf_token"]})
+    assert retry.status_code == 200
+    page = client.post("/p/withdraw", data={"csrf_token": token, "note": "kept"})  # a form: re-rendered
+    assert page.status_code == 400 and 'name="note" value="kept"' in page.text and "Send again" in page.text
+
+
+def test_state_changes_only_through_post(app):
+    gets = {rule.endpoint for rule in app.url_map.iter_rules() if "GET" in rule.methods}
+    assert gets <= READ_ONLY_GET
+    client = app.test_client()
+    for path in ("/api/answers", "/api/finish", "/p/withdraw", "/r/logout", "/r/studies/1/stimuli",
+                 "/r/studies/1/invitations.csv", "/r/studies/1/participants/1/withdraw"):
+        assert client.get(path).status_code == 405, path
+
+
+def test_participant_cannot_answer_anothers_trial(app, links):
+    client = app.test_client()
+    token = enter(client, links["A"])
+    theirs = trial_of(app, "B")
+    response = client.post("/api/answers", json={"trial_id": theirs.id, "question": "q1", "value": 4,
+                                                 "idempotency_key": "idor-attempt"}, headers={"X-CSRFToken": token})
+    assert response.status_code == 400 and responses(app) == 0
+
+
+def test_videos_only_to_their_owner_and_guessed_urls_404(app, links):
+    client = app.test_client()
+    enter(client, links["A"])
+    mine, theirs = trial_of(app, "A"), trial_of(app, "B")
+    assert client.get(f"/p/video/{mine.id}").status_code == 200
+    assert client.get(f"/p/video/{theirs.id}").status_code == 404
+    assert client.get("/p/video/999999").status_code == 404
+    assert app.test_client().get(f"/p/video/{mine.id}").status_code == 404  # no session at all
+    assert app.test_client().get("/p/" + "A" * 32).status_code == 404  # a guessed invitation token
+
+
+def test_videos_have_range_requests_and_no_store(app, links):
+    client = app.test_client()
+    enter(client, links["A"])
+    mine = trial_of(app, "A")
+    full = client.get(f"/p/video/{mine.id}")
+    part = client.get(f"/p/video/{mine.id}", headers={"Range": "bytes=0-99"})
+    assert part.status_code == 206 and part.data == full.data[:100]
+    assert part.headers["Content-Range"].startswith("bytes 0-99/") and full.headers["Accept-Ranges"] == "bytes"
+    assert full.headers["Cache-Control"] == "private, no-store" and full.headers["ETag"]
+    assert full.mimetype == "video/mp4"
+
+
+def test_researcher_pages_need_login(app):
+    client = app.test_client()
+    for rule in app.url_map.iter_rules():
+        if "GET" in rule.methods and rule.endpoint.startswith("researcher.") and rule.endpoint != "researcher.login":
+            response = client.get(sample_url(rule))
+            assert response.status_code == 302 and "/r/login" in response.headers["Location"], rule.rule
+    assert client.get("/api/jobs/1").status_code in (302, 401)
+    login(app, client)
+    assert client.get("/r/").status_code == 200
+
+
+def test_login_is_rate_limited(app):
+    client = app.test_client()
+    with app.app_context():
+        operations.create_admin(db.session(), "bob", "a long good password")
+    token = csrf_of(client.get("/r/login").text)
+    for _ in range(5):
+        assert client.post("/r/login", data={"username": "bob", "password": "guess", "csrf_token": token}).status_code == 401
+    blocked = client.post("/r/login", data={"username": "bob", "password": "a long good password", "csrf_token": token})
+    assert blocked.status_code == 429
+    other = client.post("/r/login", data={"username": "carol", "password": "guess", "csrf_token": token})
+    assert other.status_code == 401  # the limit is per address and username
+
+
+def test_secure_cookie_flags_in_production(tmp_path):
+    app = create_app(make_config(tmp_path, ENV="production", SECRET_KEY="a-real-secret-from-the-instance"))
+    with app.app_context():
+        study = operations.create_study(db.session(), {"name": "s"})
+        operations.import_participants(db.session(), study, "code,gender\nP,female\n", "p.csv")
+        url = operations.issue_invitations(db.session(), study, "https://x")[0]["url"]
+    cookie = app.test_client().get(url.replace("https://x", ""), base_url="https://localhost").headers["Set-Cookie"]
+    assert "Secure" in cookie and "HttpOnly" in cookie and "SameSite=Lax" in cookie
+
+
+def test_production_refuses_the_default_secret_key(tmp_path, monkeypatch):
+    monkeypatch.setenv("GAITWEB_ENV", "production")
+    with pytest.raises(ConfigError, match="default secret key"):
+        create_app({"INSTANCE_PATH": str(tmp_path), "RESUME_JOBS": False})
+
+
+def test_security_headers_and_no_store_on_participant_pages(app, links):
+    client = app.test_client()
+    enter(client, links["A"])
+    page = client.get("/p/trial")
+    assert "default-src 'self'" in page.headers["Content-Security-Policy"]
+    assert "script-src 'self'" in page.headers["Content-Security-Policy"] and "unsafe-inline" not in page.headers[
+        "Content-Security-Policy"]
+    assert page.headers["X-Content-Type-Options"] == "nosniff"
+    assert page.headers["Referrer-Policy"] == "no-referrer"
+    assert page.headers["Cache-Control"] == "private, no-store"
+    assert client.get("/r/login").headers["X-Content-Type-Options"] == "nosniff"
+
+
+@pytest.mark.parametrize("value", [0, 8, -1, 3.5, "4", True, None])
+def test_values_outside_the_scale_are_refused_and_nothing_stored(app, links, value):
+    client = app.test_client()
+    token = enter(client, links["A"])
+    pair = trial_of(app, "A")
+    response = client.post("/api/answers", json={"trial_id": pair.id, "question": "q1", "value": value,
+                                                 "idempotency_key": "bad-value"}, headers={"X-CSRFToken": token})
+    assert response.status_code == 400 and responses(app) == 0
+
+
+def test_wrong_question_for_a_trial_is_refused(app, links):
+    client = app.test_client()
+    token = enter(client, links["A"])
+    choice = trial_of(app, "A", "2afc")
+    for question, value in (("q1", 4), ("choice", 3), ("q9", 1)):
+        response = client.post("/api/answers", json={"trial_id": choice.id, "question": question, "value": value,
+                                                     "idempotency_key": "bad-question"}, headers={"X-CSRFToken": token})
+        assert response.status_code == 400
+    assert responses(app) == 0
+
+
+def test_upload_size_is_limited(tmp_path):
+    app = create_app(make_config(tmp_path, MAX_CONTENT_LENGTH=1024))
+    client = app.test_client()
+    login(app, client)
+    with app.app_context():
+        study = operations.create_study(db.session(), {"name": "s"})
+    token = csrf_of(client.get(f"/r/studies/{study.id}").text)
+    import io
+
+    big = client.post(f"/r/studies/{study.id}/participants", content_type="multipart/form-data",
+                      data={"csrf_token": token, "csv": (io.BytesIO(b"code,gender\n" + b"x,female\n" * 500), "p.csv")})
+    assert big.status_code == 413
+    with app.app_context():
+        assert db.session().scalar(select(func.count()).select_from(Participant)) == 0
+
+
+def test_tokens_never_logged_in_clear(app, links, caplog):
+    server = make_server("127.0.0.1", 0, app, threaded=True)
+    thread = threading.Thread(target=server.serve_forever, daemon=True)
+    thread.start()
+    try:
+        url = links["A"].replace("http://localhost", f"http://127.0.0.1:{server.server_port}")
+        secret = url.rsplit("/", 1)[1]
+        with caplog.at_level(logging.INFO, logger="werkzeug"):
+            assert requests.get(url, timeout=10).status_code == 200
+            requests.get(f"http://127.0.0.1:{server.server_port}/p/enter/1/prolific?PROLIFIC_PID=PID-A&"
+                         "STUDY_ID=st&SESSION_ID=se", timeout=10)
+    finally:
+        server.shutdown()
+    logged = "\n".join(r.getMessage() for r in caplog.records)
+    assert "/p/<redacted>" in logged and "PROLIFIC_PID=<redacted>" in logged
+    assert secret not in logged and "PID-A" not in logged
