@@ -1,0 +1,115 @@
+"""Headless OpenGL: platform choice (EGL default, OSMesa fallback), the start-up check and one
+pyrender ``OffscreenRenderer`` per (width, height) per process.
+
+``PYOPENGL_PLATFORM`` must be set before pyrender (or PyOpenGL) is first imported, so every module
+of the renderer imports pyrender through :func:`pyrender_module`. Under EGL, deleting one of several
+renderers breaks the others, so renderers are created once and kept for the life of the process.
+"""
+
+from __future__ import annotations
+
+import os
+import sys
+from pathlib import Path
+from types import ModuleType
+
+from motion.errors import GaitwebError
+
+PLATFORMS = ("egl", "osmesa")
+INSTALL_HINT = {
+    "egl": "apt-get install libegl1 libgl1 libegl-mesa0 libgbm1 (Mesa EGL), or set GAITWEB_GL=osmesa",
+    "osmesa": "apt-get install libosmesa6 libgl1, or set GAITWEB_GL=egl",
+}
+
+
+class OpenGLUnavailableError(GaitwebError):
+    """Headless OpenGL cannot render here; the message says what to install."""
+
+
+def platform() -> str:
+    """The GL platform in use: ``GAITWEB_GL`` (egl|osmesa), else an already set ``PYOPENGL_PLATFORM``, else egl."""
+    chosen = os.environ.get("GAITWEB_GL") or os.environ.get("PYOPENGL_PLATFORM") or "egl"
+    chosen = chosen.strip().lower()
+    if chosen not in PLATFORMS:
+        raise OpenGLUnavailableError(f"GAITWEB_GL={chosen!r} is not one of {', '.join(PLATFORMS)}")
+    return chosen
+
+
+_pyrender: ModuleType | None = None
+_renderers: dict[tuple[int, int], object] = {}
+
+
+def pyrender_module() -> ModuleType:
+    """Import pyrender on the chosen platform (once per process)."""
+    global _pyrender
+    if _pyrender is None:
+        chosen = platform()
+        already = os.environ.get("PYOPENGL_PLATFORM")
+        if already and already != chosen and "OpenGL" in sys.modules:
+            raise OpenGLUnavailableError(
+                f"PyOpenGL was already imported for platform {already!r}; set GAITWEB_GL before starting")
+        os.environ["PYOPENGL_PLATFORM"] = chosen
+        try:
+            import pyrender
+        except Exception as err:  # missing system libraries surface as ImportError or OSError
+            raise OpenGLUnavailableError(
+                f"cannot load OpenGL for {chosen}: {err}; install: {INSTALL_HINT[chosen]}") from err
+        _pyrender = pyrender
+    return _pyrender
+
+
+SHADER_DIR = Path(__file__).parent / "shaders"
+
+
+def offscreen_renderer(width: int, height: int):
+    """The process's renderer for this frame size, created on first use and never deleted. Its mesh
+    program is gaitweb's per-vertex soft diffuse shader (renderer/shaders): pyrender's per-pixel PBR made
+    llvmpipe fragment-bound (about 20 fps at 640×360, over 2× faster with per-vertex lighting)."""
+    key = (int(width), int(height))
+    if key not in _renderers:
+        pyrender = pyrender_module()
+        try:
+            renderer = pyrender.OffscreenRenderer(*key)
+            renderer._renderer._program_cache = pyrender.shader_program.ShaderProgramCache(shader_dir=str(SHADER_DIR))
+            _renderers[key] = renderer
+        except Exception as err:
+            chosen = platform()
+            raise OpenGLUnavailableError(
+                f"headless OpenGL ({chosen}) failed to start: {type(err).__name__}: {err}; "
+                f"install: {INSTALL_HINT[chosen]}") from err
+    return _renderers[key]
+
+
+def check_gl(width: int = 64, height: int = 48) -> dict:
+    """Render one lit cube and verify the pixels; returns platform and GL strings, or raises
+    :class:`OpenGLUnavailableError` saying what to install."""
+    import numpy as np
+    import trimesh
+
+    pyrender = pyrender_module()
+    renderer = offscreen_renderer(width, height)
+    scene = pyrender.Scene(bg_color=[0.0, 0.0, 0.0, 1.0], ambient_light=[0.2, 0.2, 0.2])
+    material = pyrender.MetallicRoughnessMaterial(baseColorFactor=[1.0, 0.2, 0.2, 1.0])
+    scene.add(pyrender.Mesh.from_trimesh(trimesh.creation.box((1.0, 1.0, 1.0)), material=material))
+    pose = np.eye(4)
+    pose[2, 3] = 3.0
+    scene.add(pyrender.PerspectiveCamera(yfov=0.8, aspectRatio=width / height), pose=pose)
+    scene.add(pyrender.DirectionalLight(intensity=3.0), pose=pose)
+    try:
+        color, _ = renderer.render(scene)
+    except Exception as err:
+        raise OpenGLUnavailableError(
+            f"headless OpenGL ({platform()}) could not render: {err}; install: {INSTALL_HINT[platform()]}") from err
+    centre = color[height // 2, width // 2].astype(int)
+    if not (centre[0] > 100 and centre[0] > centre[1] + 40):
+        raise OpenGLUnavailableError(
+            f"headless OpenGL ({platform()}) rendered wrong pixels {centre.tolist()}; "
+            f"install: {INSTALL_HINT[platform()]}")
+    from OpenGL import GL
+
+    def text(name: int) -> str:
+        value = GL.glGetString(name)
+        return value.decode() if value else "?"
+
+    return {"platform": platform(), "vendor": text(GL.GL_VENDOR), "renderer": text(GL.GL_RENDERER),
+            "version": text(GL.GL_VERSION), "pyrender": getattr(pyrender, "__version__", "?")}

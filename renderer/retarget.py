@@ -1,0 +1,197 @@
+"""Retargeting: one person's gait drives another person's skeleton or avatar.
+
+Per canonical joint, the source's world-space rotation is transferred through a rest-pose alignment:
+each joint gets a body frame in both rest poses (primary axis along its bone to the next canonical
+joint, secondary axis the body's lateral axis, or its forward axis for the arm chain), and
+
+    G_target(t) = G_source(t) · F_source_rest · F_target_restᵀ
+
+so that every target bone points where the source bone points even when the rest poses differ
+(T-pose vs A-pose, other facing, other joint conventions). Position-only input (Kinect) is turned into
+rotations by the same bone-direction alignment with per-frame frames built from the positions:
+G_target(t) = F_source(t) · F_target_restᵀ. The root path is scaled by the leg-length ratio and a
+vertical correction puts the lowest foot of every stance frame on the floor (y = 0).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from motion import Motion, Skeleton
+from motion.errors import GaitwebError, MissingJointsError
+
+LEG_JOINTS = ("pelvis", "left_hip", "left_knee", "left_ankle", "right_hip", "right_knee", "right_ankle")
+FOOT_JOINTS = ("left_ankle", "left_toe", "right_ankle", "right_toe")
+ARM_PARTS = ("clavicle", "shoulder", "elbow", "wrist", "hand")
+# Where each canonical joint's bone points: the first of these the skeleton has.
+BONE_CHILD: dict[str, tuple[str, ...]] = {
+    "pelvis": ("spine", "chest", "neck", "head"), "spine": ("chest", "neck", "head"), "chest": ("neck", "head"),
+    "neck": ("head",),
+    **{f"{s}_{a}": (f"{s}_{b}",) + rest for s in ("left", "right") for a, b, rest in (
+        ("hip", "knee", ()), ("knee", "ankle", ()), ("ankle", "toe", ()), ("clavicle", "shoulder", ()),
+        ("shoulder", "elbow", ()), ("elbow", "wrist", (f"{s}_hand",)), ("wrist", "hand", ()))},
+}
+STANCE_SPEED = 0.5  # m/s: a foot point slower than this carries the body
+
+
+class RetargetError(GaitwebError):
+    """A motion cannot drive the requested skeleton."""
+
+
+def _unit(v: np.ndarray) -> np.ndarray:
+    return v / np.maximum(np.linalg.norm(v, axis=-1, keepdims=True), 1e-12)
+
+
+def _frames(primary: np.ndarray, secondary: np.ndarray) -> np.ndarray:
+    """Orthonormal frames (..., 3, 3) with columns [primary, secondary ⟂ primary, their cross]."""
+    e1 = _unit(primary)
+    e2 = _unit(secondary - np.sum(secondary * e1, axis=-1, keepdims=True) * e1)
+    return np.stack([e1, e2, np.cross(e1, e2)], axis=-1)
+
+
+def body_axes(positions: np.ndarray, skeleton: Skeleton) -> tuple[np.ndarray, np.ndarray]:
+    """(lateral, forward) unit axes (..., 3) of a body from joint positions (..., J, 3): lateral from
+    the right hip to the left hip, up from the pelvis to the highest torso joint, forward = lateral × up."""
+    c = skeleton.canonical
+    lateral = _unit(positions[..., c["left_hip"], :] - positions[..., c["right_hip"], :])
+    top = next((c[n] for n in ("neck", "head", "chest", "spine") if n in c), None)
+    if top is None:
+        up = np.broadcast_to([0.0, 1.0, 0.0], lateral.shape)
+    else:
+        up = positions[..., top, :] - positions[..., c["pelvis"], :]
+    forward = _unit(np.cross(lateral, up))
+    return lateral, forward
+
+
+def joint_frames(positions: np.ndarray, skeleton: Skeleton, joints: list[str]) -> dict[str, np.ndarray]:
+    """Body frame (..., 3, 3) of each canonical joint that has a bone child (see module docstring)."""
+    c = skeleton.canonical
+    lateral, forward = body_axes(positions, skeleton)
+    out = {}
+    for name in joints:
+        child = next((k for k in BONE_CHILD.get(name, ()) if k in c), None)
+        if child is None:
+            continue
+        bone = positions[..., c[child], :] - positions[..., c[name], :]
+        secondary = forward if name.split("_", 1)[-1] in ARM_PARTS else lateral
+        out[name] = _frames(bone, secondary)
+    return out
+
+
+def _complete_globals(target: Skeleton, mapped: dict[int, np.ndarray], n_frames: int) -> np.ndarray:
+    """World rotations of every target joint: mapped ones as given, the others follow their parent
+    (identity local rotation); an unmapped root takes the pelvis rotation."""
+    glob = np.empty((n_frames, target.n_joints, 3, 3))
+    pelvis = target.canonical["pelvis"]
+    for j in range(target.n_joints):
+        if j in mapped:
+            glob[:, j] = mapped[j]
+        elif target.parents[j] < 0:
+            glob[:, j] = mapped[pelvis]
+        else:
+            glob[:, j] = glob[:, target.parents[j]]
+    return glob
+
+
+def _local_quaternions(target: Skeleton, glob: np.ndarray) -> np.ndarray:
+    from scipy.spatial.transform import Rotation
+
+    local = glob.copy()
+    child = np.arange(1, target.n_joints)
+    local[:, child] = np.einsum("fjba,fjbc->fjac", glob[:, target.parents[child]], glob[:, child])
+    F, J = glob.shape[:2]
+    return Rotation.from_matrix(local.reshape(-1, 3, 3)).as_quat().reshape(F, J, 4)
+
+
+def foot_clearance(target: Skeleton, floor_y: float = 0.0) -> dict[int, float]:
+    """Rest height above the floor of each foot joint (the sole is at ``floor_y`` in the rest pose)."""
+    rest = target.rest_positions()
+    return {target.canonical[n]: float(rest[target.canonical[n], 1] - floor_y) for n in FOOT_JOINTS
+            if n in target.canonical}
+
+
+def floor_correction(positions: np.ndarray, clearance: dict[int, float], fps: float) -> np.ndarray:
+    """Per-frame vertical shift (F,) that puts the lowest foot point on the floor at every stance frame
+    (lowest point slower than STANCE_SPEED), interpolated linearly across the frames in between."""
+    joints = np.array(list(clearance))
+    heights = positions[:, joints, 1] - np.array([clearance[j] for j in joints])
+    lowest = np.argmin(heights, axis=1)
+    frames = np.arange(len(positions))
+    all_paths = positions[:, joints][:, :, [0, 2]]
+    speed = np.linalg.norm(np.gradient(all_paths, axis=0), axis=-1) * fps if len(positions) > 1 \
+        else np.zeros((1, len(joints)))
+    stance = speed[frames, lowest] < STANCE_SPEED
+    correction = -heights[frames, lowest]
+    if not stance.any():
+        return correction
+    return np.interp(frames, frames[stance], correction[stance])
+
+
+def retarget(motion: Motion, target, *, keep_feet_on_floor: bool = True, floor_y: float = 0.0) -> Motion:
+    """The gait of ``motion`` on ``target`` (a Skeleton, or an Avatar whose ``skeleton`` is used): rotations
+    per canonical joint with rest-pose alignment, root path scaled by leg-length ratio, feet on the floor."""
+    skeleton: Skeleton = getattr(target, "skeleton", target)
+    source = motion.skeleton
+    context = f"retarget {motion.source or 'motion'}"
+    source.require(*LEG_JOINTS, context=context)
+    skeleton.require(*LEG_JOINTS, context="retarget target skeleton")
+    shared = [n for n in skeleton.canonical if n in source.canonical]
+    F = motion.n_frames
+    if motion.positions is not None and np.isnan(motion.positions[:, [source.canonical[n] for n in shared]]).any():
+        raise RetargetError(f"{context}: joint positions contain gaps (NaN); fill them first "
+                            "(motion.filters.fill_gaps)")
+    target_rest = joint_frames(skeleton.rest_positions(), skeleton, shared)
+    if motion.is_rotational:
+        source_rest = joint_frames(source.rest_positions(), source, shared)
+        source_glob = motion.global_rotation_matrices()
+        aligned = {n: source_rest[n] @ target_rest[n].transpose(1, 0) for n in target_rest if n in source_rest}
+        mapped = {skeleton.canonical[n]: source_glob[:, source.canonical[n]] @ a for n, a in aligned.items()}
+    else:
+        moving = joint_frames(motion.positions, source, shared)
+        mapped = {skeleton.canonical[n]: moving[n] @ target_rest[n].transpose(1, 0) for n in target_rest if n in moving}
+    # joints without a bone child (head, hands, toes) keep their parent's world rotation
+    if skeleton.canonical["pelvis"] not in mapped:
+        raise MissingJointsError(["spine"], f"{context}: the pelvis needs a spine, chest or neck to orient it")
+    glob = _complete_globals(skeleton, mapped, F)
+    rotations = _local_quaternions(skeleton, glob)
+
+    ratio = skeleton.leg_length() / _source_leg_length(motion)
+    source_pelvis = motion.world_positions()[:, source.canonical["pelvis"]]
+    src_positions = motion.world_positions()[:, [source.canonical[n] for n in FOOT_JOINTS if n in source.canonical]]
+    source_floor = float(np.nanmin(src_positions[..., 1]))
+    pelvis_path = source_pelvis.copy()
+    pelvis_path[:, [0, 2]] = source_pelvis[0, [0, 2]] + ratio * (source_pelvis[:, [0, 2]] - source_pelvis[0, [0, 2]])
+    pelvis_path[:, 1] = floor_y + ratio * (source_pelvis[:, 1] - source_floor)
+    at_origin = Motion(skeleton, motion.fps, rotations=rotations, root_positions=np.zeros((F, 3)))
+    pelvis_offset = at_origin.world_positions()[:, skeleton.canonical["pelvis"]]
+    root = pelvis_path - pelvis_offset
+    result = motion.copy(skeleton=skeleton, rotations=rotations, root_positions=root, positions=None,
+                         local_translations=None, tracking=None)
+    result.meta["retargeted_from"] = motion.source or motion.content_hash()[:12]
+    result.meta["leg_length_ratio"] = ratio
+    if keep_feet_on_floor:
+        clearance = foot_clearance(skeleton, floor_y=_rest_floor(skeleton, target, floor_y))
+        shift = floor_correction(at_origin.world_positions() + root[:, None, :], clearance, motion.fps)
+        root = root.copy()
+        root[:, 1] += shift
+        result = result.copy(root_positions=root)
+    return result
+
+
+def _rest_floor(skeleton: Skeleton, target, floor_y: float) -> float:
+    """Floor height under the target's rest pose: the avatar's sole (y = 0 by convention) or, for a bare
+    skeleton, its lowest foot joint."""
+    if hasattr(target, "skeleton"):
+        return floor_y
+    rest = skeleton.rest_positions()
+    return float(min(rest[skeleton.canonical[n], 1] for n in FOOT_JOINTS if n in skeleton.canonical))
+
+
+def _source_leg_length(motion: Motion) -> float:
+    """Leg length of the source: from its skeleton, or for position data the median hip–knee–ankle length."""
+    if motion.is_rotational:
+        return motion.skeleton.leg_length()
+    c, pos = motion.skeleton.canonical, motion.positions
+    lengths = [np.linalg.norm(pos[:, c[f"{s}_hip"]] - pos[:, c[f"{s}_knee"]], axis=-1)
+               + np.linalg.norm(pos[:, c[f"{s}_knee"]] - pos[:, c[f"{s}_ankle"]], axis=-1) for s in ("left", "right")]
+    return float(np.nanmedian(np.concatenate(lengths)))
