@@ -90,18 +90,23 @@ def parse_bvh(text: str, path: str | PathLike | None = None, units: str | float 
     n_channels = sum(len(j.channels) for j in joints)
     values = _parse_frames(data_text, frame_count, n_channels, path, data_line)
 
-    skeleton = Skeleton([j.name for j in joints], np.array([j.parent for j in joints]),
-                        np.array([j.offset for j in joints]),
-                        {i: j.end_site for i, j in enumerate(joints) if j.end_site is not None})
-    unit_name, scale = unit_scale(units) if units is not None else detect_units(skeleton)
-    fps = 1.0 / frame_time
     rotations, translations, moved = _channels_to_arrays(joints, values, path)
-    local = translations * scale if moved else None
-    motion = Motion(skeleton.scaled(scale), fps, rotations=rotations, root_positions=translations[:, 0] * scale,
-                    local_translations=local, source=None if path is None else str(path), format="bvh",
-                    meta={"units": unit_name, "unit_scale": scale, "frame_time": frame_time,
-                          "rotation_orders": [_rotation_order(j.channels) for j in joints],
-                          "channels": [list(j.channels) for j in joints], "trimmed_frames": []})
+    try:
+        skeleton = Skeleton([j.name for j in joints], np.array([j.parent for j in joints]),
+                            np.array([j.offset for j in joints]),
+                            {i: j.end_site for i, j in enumerate(joints) if j.end_site is not None})
+        unit_name, scale = unit_scale(units) if units is not None else detect_units(skeleton)
+        motion = Motion(skeleton.scaled(scale), 1.0 / frame_time, rotations=rotations,
+                        root_positions=translations[:, 0] * scale,
+                        local_translations=translations * scale if moved else None,
+                        source=None if path is None else str(path), format="bvh",
+                        meta={"units": unit_name, "unit_scale": scale, "frame_time": frame_time,
+                              "rotation_orders": [_rotation_order(j.channels) for j in joints],
+                              "channels": [list(j.channels) for j in joints], "trimmed_frames": []})
+    except MotionFormatError:
+        raise
+    except GaitwebError as err:  # e.g. duplicate joint names
+        raise MotionFormatError(str(err), path) from err
     return _handle_glitches(motion, values, joints, trim_glitches)
 
 
@@ -127,16 +132,16 @@ def _parse_hierarchy(text: str, path, motion_line: int) -> list[_Joint]:
         pos += 1
         return tokens[pos - 1]
 
-    def numbers(count: int, what: str) -> np.ndarray:
+    def numbers(count: int, what: str, line: int) -> np.ndarray:
         out = []
         for _ in range(count):
-            tok, line = take()
+            tok, tok_line = take()
             try:
                 out.append(float(tok))
             except ValueError:
                 fail(f"{what} needs {count} numbers, got {tok!r}", line)
             if not np.isfinite(out[-1]):
-                fail(f"{what} value {tok!r} is not finite", line)
+                fail(f"{what} value {tok!r} is not finite", tok_line)
         return np.array(out)
 
     if not tokens or tokens[0][0] != "HIERARCHY":
@@ -157,7 +162,7 @@ def _parse_hierarchy(text: str, path, motion_line: int) -> list[_Joint]:
                 if part == "{":
                     break
                 if part in _KEYWORDS or part_line != line:
-                    fail(f"expected '{{' after {tok} name", part_line)
+                    fail(f"expected '{{' after {tok} name", line)
                 name_parts.append(part)
             if not name_parts:
                 fail(f"{tok} without a name", line)
@@ -169,7 +174,7 @@ def _parse_hierarchy(text: str, path, motion_line: int) -> list[_Joint]:
             joint = joints[stack[-1]]
             if joint.offset is not None:
                 fail(f"joint {joint.name!r} has two OFFSET lines", line)
-            joint.offset = numbers(3, "OFFSET")
+            joint.offset = numbers(3, "OFFSET", line)
         elif tok == "CHANNELS":
             joint = joints[stack[-1]]
             if joint.channels:
@@ -182,7 +187,7 @@ def _parse_hierarchy(text: str, path, motion_line: int) -> list[_Joint]:
                 if name_line != line or name.lower() not in _CHANNELS:
                     fail(f"CHANNELS {count_tok}: expected {count_tok} channel names "
                          "(Xposition … Zrotation), got " + (repr(name) if name_line == line else "end of line"),
-                         name_line)
+                         line)
                 joint.channels.append(name)
             if pos < len(tokens) and tokens[pos][1] == line:
                 fail(f"CHANNELS {count_tok} lists more than {count_tok} channel names", line)
@@ -196,7 +201,7 @@ def _parse_hierarchy(text: str, path, motion_line: int) -> list[_Joint]:
                 fail(f"expected 'End Site', got 'End {nxt}'", line)
             if take()[0] != "{" or take()[0] != "OFFSET":
                 fail("End Site must be '{ OFFSET x y z }'", line)
-            site = numbers(3, "End Site OFFSET")
+            site = numbers(3, "End Site OFFSET", line)
             if take()[0] != "}":
                 fail("End Site block must close with '}' after its OFFSET", line)
             if joint.end_site is not None:
@@ -222,7 +227,7 @@ def _parse_motion_header(text: str, path, motion_line: int) -> tuple[int, float,
     frames_m = re.match(r"\s*Frames:[ \t]*(\S*)[ \t]*\n", text)
     if frames_m is None:
         raise MotionFormatError("MOTION must be followed by 'Frames: N'", path, motion_line + 1)
-    frames_line = motion_line + text[:frames_m.end()].count("\n")
+    frames_line = motion_line + text[:frames_m.start(1)].count("\n")
     try:
         frame_count = int(frames_m.group(1))
     except ValueError:
@@ -231,7 +236,7 @@ def _parse_motion_header(text: str, path, motion_line: int) -> tuple[int, float,
         raise MotionFormatError(f"Frames must be a positive integer, got {frames_m.group(1)!r}", path, frames_line)
     rest = text[frames_m.end():]
     time_m = re.match(r"\s*Frame[ \t]+Time:[ \t]*(\S*)[ \t]*(\n|$)", rest)
-    time_line = frames_line + 1 + (rest[:time_m.end()].rstrip("\n").count("\n") if time_m else 0)
+    time_line = frames_line + 1 + (rest[:time_m.start(1)].count("\n") if time_m else 0)
     if time_m is None:
         raise MotionFormatError("'Frames:' must be followed by 'Frame Time: seconds'", path, time_line)
     try:
@@ -319,7 +324,8 @@ def detect_units(skeleton: Skeleton) -> tuple[str, float]:
     """Guess the length unit from the skeleton's size, as (unit name, metres per unit).
 
     The size is the leg length (hip to ankle, summed bone lengths, mean of both legs) when the skeleton
-    has canonical legs, else the largest extent of the rest pose (T-pose height or span). The unit chosen
+    has canonical legs, else the largest extent of the rest pose below the root (T-pose height or span).
+    The unit chosen
     is the one that brings the size nearest (in ratio) to a typical adult (leg 0.85 m, extent 1.7 m); the
     thresholds are the geometric means between neighbouring units. For a leg length L in file units:
     L < 3.6 → metres, < 22.5 → CMU units (1/0.45 inch), < 53 → inches, < 269 → centimetres, else
@@ -332,7 +338,8 @@ def detect_units(skeleton: Skeleton) -> tuple[str, float]:
     if not size > 0:
         rest = skeleton.rest_positions()
         ends = [rest[j] + o for j, o in skeleton.end_sites.items()]
-        points = np.vstack([rest, *ends]) if ends else rest
+        # the root's own offset to its first child can hold a capture position (Bandai joint_Root): skip it
+        points = np.vstack([rest[1:] if len(rest) > 1 else rest, *ends])
         size, typical = float(np.ptp(points, axis=0).max()), TYPICAL_EXTENT_M
     if not size > 0:
         return "m", 1.0

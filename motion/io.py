@@ -1,0 +1,160 @@
+"""Load any supported motion file by extension and content; save BVH atomically.
+
+Dispatch: the content decides first (a file starting with ``HIERARCHY`` is BVH, one with ``:FULLY-SPECIFIED``
+/ ``:DEGREES`` or a frame number followed by ``root`` is AMC), then the extension (:data:`FORMATS`), then
+the Kinect reader's own sniffing (:func:`motion.formats.kinect.sniff_kinect`) for tables, JSON and text.
+An ``.amc`` finds its ``.asf`` in the same folder when there is exactly one, or exactly one named after the
+CMU take's subject (``16_15.amc`` → ``16.asf``); ``asf=`` overrides.
+"""
+
+from __future__ import annotations
+
+import os
+import re
+import tempfile
+from dataclasses import dataclass
+from os import PathLike
+from pathlib import Path
+
+from .errors import MotionFormatError
+from .formats import unit_scale
+from .formats.asfamc import AsfSkeleton, read_amc, read_asf
+from .formats.bvh import format_bvh, read_bvh
+from .motion import Motion
+
+#: Bytes read to recognise a file's format.
+SNIFF_BYTES = 8192
+
+
+@dataclass(frozen=True)
+class FormatInfo:
+    """A readable motion format: its name, usual extensions and what it holds."""
+
+    name: str
+    extensions: tuple[str, ...]
+    description: str
+
+
+FORMATS: dict[str, FormatInfo] = {
+    "bvh": FormatInfo("bvh", (".bvh",), "Biovision hierarchy: skeleton + per-frame joint rotations"),
+    "amc": FormatInfo("amc", (".amc",), "Acclaim motion (CMU); needs its .asf skeleton"),
+    "kinect": FormatInfo("kinect", (".csv", ".tsv", ".txt", ".json", ".skl"),
+                         "Kinect v1/v2 joint positions: wide tables, Joint;x;y;z text, JSON"),
+}
+
+
+def detect_format(path: str | PathLike) -> str:
+    """Name of the format (a key of :data:`FORMATS`) of the file at ``path``."""
+    path = Path(path)
+    head = _head(path)
+    if re.match(r"\s*HIERARCHY\b", head):
+        return "bvh"
+    if re.search(r"^:(FULLY-SPECIFIED|DEGREES|RADIANS)\b", head, re.MULTILINE) or re.match(
+            r"(\s*#[^\n]*\n)*\s*\d+\s*\n\s*root\s", head):
+        return "amc"
+    suffix = path.suffix.lower()
+    if suffix == ".asf" or re.search(r"^:bonedata\b", head, re.MULTILINE):
+        raise MotionFormatError("an .asf file holds only a skeleton; load its .amc motion (with asf=)", path)
+    if suffix in FORMATS["bvh"].extensions:
+        return "bvh"
+    if suffix in FORMATS["amc"].extensions:
+        return "amc"
+    if suffix in FORMATS["kinect"].extensions or _kinect().sniff_kinect(head):
+        return "kinect"
+    known = ", ".join(e for info in FORMATS.values() for e in info.extensions)
+    raise MotionFormatError(f"unrecognized motion file (extension {suffix or 'none'!r}, content not BVH, AMC "
+                            f"or a Kinect export; known: {known})", path)
+
+
+def load(path: str | PathLike, *, asf: str | PathLike | AsfSkeleton | None = None,
+         units: str | float | None = None, trim_glitches: bool = True) -> Motion:
+    """Read one motion file of any supported format (metres, Y up).
+
+    A Kinect recording split by time gaps gives its longest segment, with a warning naming the others;
+    use :func:`load_segments` for all of them. ``units`` overrides the length unit of BVH and AMC files.
+    """
+    segments = load_segments(path, asf=asf, units=units, trim_glitches=trim_glitches)
+    if len(segments) == 1:
+        return segments[0]
+    longest = max(range(len(segments)), key=lambda i: segments[i].n_frames)
+    chosen = segments[longest]
+    others = ", ".join(f"#{i + 1} ({m.n_frames} frames)" for i, m in enumerate(segments) if i != longest)
+    chosen.warnings.append(f"recording has {len(segments)} segments separated by time gaps; using the longest "
+                           f"(#{longest + 1}, {chosen.n_frames} frames), not {others}")
+    return chosen
+
+
+def load_segments(path: str | PathLike, *, asf: str | PathLike | AsfSkeleton | None = None,
+                  units: str | float | None = None, trim_glitches: bool = True) -> list[Motion]:
+    """Every continuous segment of a motion file (one for BVH and AMC; Kinect time gaps split)."""
+    fmt = detect_format(path)
+    if fmt == "bvh":
+        return [read_bvh(path, units=units, trim_glitches=trim_glitches)]
+    if fmt == "amc":
+        skeleton = asf if isinstance(asf, AsfSkeleton) else read_asf(asf if asf is not None else find_asf(path))
+        if units is not None:
+            skeleton = skeleton.scaled(unit_scale(units)[1] / skeleton.length_scale)
+        return [read_amc(path, skeleton)]
+    segments = _kinect().read_kinect(path)
+    if not segments:
+        raise MotionFormatError("no joint data found", path)
+    return segments
+
+
+def find_asf(amc_path: str | PathLike) -> Path:
+    """The ASF skeleton for an AMC file: the only ``.asf`` in its folder, or the only one named after the
+    take's subject (CMU ``SS_TT.amc`` → ``SS.asf``)."""
+    amc_path = Path(amc_path)
+    candidates = sorted(p for p in amc_path.parent.iterdir() if p.suffix.lower() == ".asf" and p.is_file())
+    if len(candidates) == 1:
+        return candidates[0]
+    subject = amc_path.stem.split("_")[0].lower()
+    named = [p for p in candidates if p.stem.lower() == subject]
+    if len(named) == 1:
+        return named[0]
+    if not candidates:
+        raise MotionFormatError("no .asf skeleton in the same folder; pass one with asf= (--asf)", amc_path)
+    raise MotionFormatError(f"{len(candidates)} .asf skeletons in the folder ({', '.join(p.name for p in candidates)})"
+                            "; choose one with asf= (--asf)", amc_path)
+
+
+def save_bvh(motion: Motion, path: str | PathLike) -> None:
+    """Write ``motion`` as BVH atomically: a temporary file in the same folder, then a rename."""
+    path = Path(path)
+    text = format_bvh(motion)
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    try:
+        with os.fdopen(fd, "w", encoding="utf-8", newline="\n") as fh:
+            fh.write(text)
+        os.replace(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+
+
+def _head(path: Path) -> str:
+    """The first :data:`SNIFF_BYTES` of a file as text (see :func:`motion.formats.read_text`)."""
+    if not path.is_file():
+        raise MotionFormatError("no such file" if not path.exists() else "not a regular file", path)
+    try:
+        with open(path, "rb") as fh:
+            raw = fh.read(SNIFF_BYTES)
+    except OSError as err:
+        raise MotionFormatError(f"cannot read file: {err.strerror or err}", path) from err
+    if b"\x00" in raw:
+        raise MotionFormatError("binary content (NUL bytes), not a text motion file", path)
+    try:
+        text = raw.decode("utf-8-sig")
+    except UnicodeDecodeError as err:
+        text = raw[:err.start].decode("utf-8-sig") if err.start > len(raw) - 4 else raw.decode("latin-1")
+    return text.replace("\r\n", "\n").replace("\r", "\n")
+
+
+def _kinect():
+    """The Kinect readers, imported on first use (they live in their own module)."""
+    from .formats import kinect
+
+    return kinect
+
+
+__all__ = ["FORMATS", "FormatInfo", "detect_format", "find_asf", "load", "load_segments", "save_bvh"]
