@@ -29,6 +29,7 @@ from .classifier import DISSIMILAR, SIMILAR, PairClassifier, baseline_models, st
 PROTOCOLS = ("repeated", "grouped")
 CLASS_NAMES = {SIMILAR: "similar", DISSIMILAR: "dissimilar"}
 NOT_EVALUATED = 0
+DEFAULT_SPLITS = {"repeated": 5, "grouped": 4}
 
 
 @dataclass
@@ -153,7 +154,7 @@ def evaluate(data: PairData, model: PairClassifier | None = None, *, protocols: 
              n_splits: dict[str, int] | None = None, n_repeats: int = 6, seed: int = 0,
              n_boot: int = 1000) -> dict[str, dict[str, pd.DataFrame]]:
     """Reports per protocol per model (the paper's MLP and the baselines): {protocol: {model: table}}."""
-    splits = {"repeated": 5, "grouped": 4} | (n_splits or {})
+    splits = DEFAULT_SPLITS | (n_splits or {})
     models = baseline_models(model or PairClassifier())
     return {protocol: {name: class_report(cross_validate_pairs(m, data, protocol, n_splits=splits[protocol],
                                                                n_repeats=n_repeats, seed=seed),

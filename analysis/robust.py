@@ -1,0 +1,105 @@
+"""A robust variant of the gait descriptor for noisy sensor captures, beside the paper's exact form.
+
+Measured on the real Kinect walks (see ``tests/test_real_identity.py``): the per-quarter root-speed
+standard deviations carry almost no identity (between/within-subject variance ratio near 1, because 2 cm
+of joint jitter dominates them), and raw phases against a toe-off are poorly repeatable (the toe-off is
+found to within a frame, 3 % of a cycle at 30 Hz). So the robust features
+
+* low-pass the joint positions first (zero-phase Butterworth, ``cutoff_hz``), then describe each cycle;
+* express every phase relative to the left hip's phase, as (A cos Δφ, A sin Δφ) — smooth in the phase
+  and free of the toe-off's timing error; the left hip keeps its amplitude only;
+* divide the hand distances by the leg length (hip → knee → ankle, from the positions) and turn the
+  root speed into the Froude-scaled speed v / √(g·leg) — so body size does not masquerade as gait;
+* drop the root-speed standard deviations.
+
+``RepeatabilityWeighting`` then learns, on a training set of several walks per person, how much each
+feature tells people apart (one-way ANOVA F = between / within-subject variance) and weights the
+standardized features by √max(F − 1, 0): a feature that varies as much within a person as between
+people gets weight 0.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+import numpy as np
+from sklearn.base import BaseEstimator, TransformerMixin
+from sklearn.feature_selection import f_classif
+from sklearn.preprocessing import StandardScaler
+
+from motion.filters import lowpass
+from motion.motion import Motion
+
+from .descriptor import ANGLES, DESCRIPTOR_NAMES, QUARTERS, CycleLike, describe_cycles, detect_cycles
+
+ROBUST_VERSION = 1
+GRAVITY = 9.81
+DEFAULT_CUTOFF_HZ = 6.0
+
+ROBUST_NAMES: tuple[str, ...] = (
+    "left_hip_amplitude", "left_hip_offset",
+    *(f"{angle}_{part}" for angle in ANGLES[1:] for part in ("rel_cos", "rel_sin", "offset")),
+    *(f"hand_distance_max_per_leg_q{q + 1}" for q in range(QUARTERS)),
+    *(f"root_froude_mean_q{q + 1}" for q in range(QUARTERS)),
+)
+"""19 names: left hip (A [rad], c [rad]); right hip and both forearms (A cos Δφ, A sin Δφ, c) [rad] with Δφ
+the phase after the left hip's; hand distance / leg length per quarter; v / √(g·leg) per quarter."""
+
+
+def _col(name: str) -> int:
+    return DESCRIPTOR_NAMES.index(name)
+
+
+def leg_length(motion: Motion) -> float:
+    """Median hip → knee → ankle length over frames and both legs, in metres (works on sensor data)."""
+    pos = motion.world_positions()
+    sk = motion.skeleton
+    lengths = []
+    for side in ("left", "right"):
+        hip, knee, ankle = sk.require(f"{side}_hip", f"{side}_knee", f"{side}_ankle", context="leg length")
+        lengths.append(np.linalg.norm(pos[:, knee] - pos[:, hip], axis=1)
+                       + np.linalg.norm(pos[:, ankle] - pos[:, knee], axis=1))
+    return float(np.nanmedian(np.concatenate(lengths)))
+
+
+def robust_cycles(motion: Motion, *, cycles: Sequence[CycleLike] | None = None, foot: str = "left",
+                  cutoff_hz: float = DEFAULT_CUTOFF_HZ) -> np.ndarray:
+    """Per-cycle robust features (n_cycles, 19); cycles are found on the unfiltered motion by default."""
+    cycles = detect_cycles(motion, foot) if cycles is None else cycles
+    smooth = lowpass(motion.as_positions(), cutoff_hz=cutoff_hz) if cutoff_hz else motion
+    paper = describe_cycles(smooth, cycles=cycles, foot=foot)
+    return robust_from_paper(paper, leg_length(smooth))
+
+
+def robust_from_paper(paper: np.ndarray, leg_m: float) -> np.ndarray:
+    """Robust features from per-cycle paper descriptors (n, 24) and the leg length in metres."""
+    paper = np.atleast_2d(paper)
+    reference = paper[:, _col("left_hip_phase")]
+    columns = [paper[:, _col("left_hip_amplitude")], paper[:, _col("left_hip_offset")]]
+    for angle in ANGLES[1:]:
+        amp, rel = paper[:, _col(f"{angle}_amplitude")], paper[:, _col(f"{angle}_phase")] - reference
+        columns += [amp * np.cos(rel), amp * np.sin(rel), paper[:, _col(f"{angle}_offset")]]
+    hands = paper[:, _col("hand_distance_max_q1"):_col("hand_distance_max_q1") + QUARTERS] / leg_m
+    speed = paper[:, _col("root_speed_mean_q1"):_col("root_speed_mean_q1") + QUARTERS] / np.sqrt(GRAVITY * leg_m)
+    return np.column_stack([*columns, hands, speed])
+
+
+def robust_features(motion: Motion, *, cycles: Sequence[CycleLike] | None = None, foot: str = "left",
+                    cutoff_hz: float = DEFAULT_CUTOFF_HZ) -> np.ndarray:
+    """The walk's 19 robust features: the mean over its cycles (all features are linear, no circular mean)."""
+    return robust_cycles(motion, cycles=cycles, foot=foot, cutoff_hz=cutoff_hz).mean(axis=0)
+
+
+class RepeatabilityWeighting(TransformerMixin, BaseEstimator):
+    """Standardize, then weight each feature by √max(F − 1, 0), F the between/within-subject variance
+    ratio learned from walks labelled by person (``fit(X, subjects)``); weights are scaled to mean 1."""
+
+    def fit(self, X: np.ndarray, y: np.ndarray) -> RepeatabilityWeighting:
+        self.scaler_ = StandardScaler().fit(X)
+        self.f_ratio_, _ = f_classif(self.scaler_.transform(X), np.asarray(y))
+        raw = np.sqrt(np.clip(np.nan_to_num(self.f_ratio_, nan=0.0) - 1.0, 0.0, None))
+        self.weights_ = raw / raw.mean() if raw.sum() > 0 else np.ones_like(raw)
+        return self
+
+    def transform(self, X: np.ndarray) -> np.ndarray:
+        return self.scaler_.transform(X) * self.weights_
