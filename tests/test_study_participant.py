@@ -93,9 +93,8 @@ def test_resume_exactly_where_stopped_from_another_device(app, study):
     first = app.test_client()
     token = enter(first, links["C"])
     trials = trials_of(app, "C")
-    answer(first, token, trials[0], "choice", 1, "k-resume-0")
-    answer(first, token, trials[1], "choice", 2, "k-resume-1")
-    answer(first, token, trials[2], "q1", 4, "k-resume-2")  # the third trial is half answered
+    for trial, question, value in ((trials[0], "choice", 1), (trials[1], "choice", 2), (trials[2], "q1", 4)):
+        assert answer(first, token, trial, question, value, f"resume-{trial.id}").status_code == 200
     other_device = app.test_client()
     page = other_device.get(links["C"].replace("http://localhost", ""), follow_redirects=True)
     assert f'data-trial-id="{trials[2].id}"' in page.text
@@ -137,13 +136,14 @@ def test_withdrawal_deletes_answers_and_gaitweb_edges(app, study):
     token_a, token_b = enter(a, links["A"]), enter(b, links["B"])
     for trial in trials_of(app, "A"):
         for q in trial.questions:
-            answer(a, token_a, trial, q, 2 if q == "choice" else 3, f"a-{trial.id}-{q}")
+            assert answer(a, token_a, trial, q, 2 if q == "choice" else 3, f"withdraw-{trial.id}-{q}").status_code == 200
     with app.app_context():
         ids = dict(db.session().execute(select(Participant.code, Participant.id)).all())
     b_about_a = next(t for t in trials_of(app, "B") if t.kind == "pair" and t.other_id == ids["A"])
     b_about_c = next(t for t in trials_of(app, "B") if t.kind == "pair" and t.other_id == ids["C"])
-    answer(b, token_b, b_about_a, "q2", 6, "b-about-a")
-    answer(b, token_b, b_about_c, "q2", 6, "b-about-c")
+    assert answer(b, token_b, b_about_a, "q2", 6, "b-about-a").status_code == 200
+    assert answer(b, token_b, b_about_c, "q2", 6, "b-about-c").status_code == 200
+    assert count(app, Response) == 2 + 2 * 2 + 2
     assert a.post("/p/withdraw", data={"csrf_token": token_a}).status_code == 200
     with app.app_context():
         s = db.session()

@@ -2,7 +2,7 @@
 
 Revision ID: 0001
 Revises:
-Create Date: 2026-12-14 03:32:48.937481
+Create Date: 2026-12-14 03:41:40.825925
 """
 
 from __future__ import annotations
@@ -109,8 +109,8 @@ def upgrade() -> None:
     sa.Column('platform_session', sa.JSON(), nullable=False),
     sa.ForeignKeyConstraint(['study_id'], ['studies.id'], name=op.f('fk_participants_study_id_studies'), ondelete='CASCADE'),
     sa.PrimaryKeyConstraint('id', name=op.f('pk_participants')),
-    sa.UniqueConstraint('study_id', 'code', name=op.f('uq_participants_study_id')),
-    sa.UniqueConstraint('study_id', 'platform_id', name=op.f('uq_participants_study_id')),
+    sa.UniqueConstraint('study_id', 'code', name=op.f('uq_participants_study_id_code')),
+    sa.UniqueConstraint('study_id', 'platform_id', name=op.f('uq_participants_study_id_platform_id')),
     sa.UniqueConstraint('token_hash', name=op.f('uq_participants_token_hash'))
     )
     with op.batch_alter_table('participants', schema=None) as batch_op:
@@ -131,7 +131,7 @@ def upgrade() -> None:
     sa.ForeignKeyConstraint(['other_id'], ['participants.id'], name=op.f('fk_trials_other_id_participants'), ondelete='CASCADE'),
     sa.ForeignKeyConstraint(['participant_id'], ['participants.id'], name=op.f('fk_trials_participant_id_participants'), ondelete='CASCADE'),
     sa.PrimaryKeyConstraint('id', name=op.f('pk_trials')),
-    sa.UniqueConstraint('participant_id', 'position', name=op.f('uq_trials_participant_id'))
+    sa.UniqueConstraint('participant_id', 'position', name=op.f('uq_trials_participant_id_position'))
     )
     with op.batch_alter_table('trials', schema=None) as batch_op:
         batch_op.create_index(batch_op.f('ix_trials_other_id'), ['other_id'], unique=False)
@@ -167,7 +167,7 @@ def upgrade() -> None:
     sa.ForeignKeyConstraint(['participant_id'], ['participants.id'], name=op.f('fk_responses_participant_id_participants'), ondelete='CASCADE'),
     sa.ForeignKeyConstraint(['trial_id'], ['trials.id'], name=op.f('fk_responses_trial_id_trials'), ondelete='CASCADE'),
     sa.PrimaryKeyConstraint('id', name=op.f('pk_responses')),
-    sa.UniqueConstraint('participant_id', 'trial_id', 'question', name=op.f('uq_responses_participant_id'))
+    sa.UniqueConstraint('participant_id', 'trial_id', 'question', name=op.f('uq_responses_participant_id_trial_id_question'))
     )
     with op.batch_alter_table('responses', schema=None) as batch_op:
         batch_op.create_index(batch_op.f('ix_responses_participant_id'), ['participant_id'], unique=False)
