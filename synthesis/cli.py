@@ -1,7 +1,142 @@
-"""Command-line commands of the synthesis wing (gathered into `gaitweb` by study/cli.py)."""
+"""Command-line commands of the synthesis wing (gathered into `gaitweb` by study/cli.py):
+``gaitweb synthesize``, ``gaitweb family`` and ``gaitweb crowd``."""
 
 from __future__ import annotations
 
+import json
+from pathlib import Path
+
 import click
 
-commands: list[click.Command] = []
+from motion.errors import GaitwebError
+
+
+def _database(folder: str):
+    from .database import GaitDatabase
+
+    return GaitDatabase.open(folder, progress=lambda rel: click.echo(f"caching {rel}", err=True))
+
+
+def _model(path: str | None, database):
+    if path is None:
+        from .pipeline import DescriptorDistanceModel
+
+        return DescriptorDistanceModel(database)
+    from analysis.models import load_model
+
+    return load_model(path)
+
+
+def _skeleton(path: str | None):
+    if path is None:
+        return None
+    from motion.io import load
+
+    motion = load(path)
+    return motion.skeleton
+
+
+def _write_json(path: Path, report: dict) -> None:
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_text(json.dumps(report, indent=2, default=float))
+
+
+def _output_folder(path: str) -> Path:
+    out = Path(path)
+    if out.exists() and not out.is_dir():
+        raise GaitwebError(f"{out}: output must be a folder")
+    out.mkdir(parents=True, exist_ok=True)
+    return out
+
+
+@click.command()
+@click.argument("query", type=click.Path(exists=True, dir_okay=False))
+@click.option("--database", "database_dir", required=True, type=click.Path(exists=True, file_okay=False),
+              help="Folder of clean walks (cached in DB/.gaitweb-cache).")
+@click.option("--model", "model_path", required=True, type=click.Path(exists=True), help="Trained pair classifier.")
+@click.option("-o", "--output", required=True, type=click.Path(dir_okay=False), help="BVH file to write.")
+@click.option("--cycles", "n_cycles", default=4, show_default=True, type=int, help="Gait cycles to write.")
+@click.option("--report", "report_path", type=click.Path(dir_okay=False), help="JSON report to write.")
+@click.option("--skeleton", "skeleton_path", type=click.Path(exists=True, dir_okay=False),
+              help="BVH whose skeleton the output uses (default: fitted to the capture's bone lengths).")
+@click.option("--dissimilar", is_flag=True, help="Write the most dissimilar gait instead.")
+def synthesize(query, database_dir, model_path, output, n_cycles, report_path, skeleton_path, dissimilar):
+    """A personalized gait for the capture QUERY, blended from similar database walks."""
+    from .pipeline import synthesize as run
+
+    database = _database(database_dir)
+    _, report = run(query, database, _model(model_path, database), n_cycles=n_cycles, dissimilar=dissimilar,
+                    skeleton=_skeleton(skeleton_path), output=output)
+    if report_path:
+        _write_json(Path(report_path), report)
+    q = report["quality"]
+    click.echo(f"{output}: {report['mode']} blend of {len(report['blend'])} walks "
+               f"({report['database']['similar']} similar of {report['database']['gaits']}), "
+               f"{report['timings_s']['total'] * 1000:.0f} ms; descriptor distance {q['descriptor_distance_to_query']:.2f} "
+               f"(nearest walk {q['nearest_database_distance']:.2f}, median {q['median_database_distance']:.2f}), "
+               f"foot skate {q['foot_skate']['max_m'] * 100:.2f} cm")
+
+
+def _save_all(motions, folder: Path, stem: str) -> list[str]:
+    from motion.io import save_bvh
+
+    paths = []
+    for k, motion in enumerate(motions):
+        path = folder / f"{stem}_{k:03d}.bvh"
+        save_bvh(motion, path)
+        paths.append(str(path))
+    return paths
+
+
+@click.command()
+@click.argument("query", type=click.Path(exists=True, dir_okay=False))
+@click.option("--database", "database_dir", required=True, type=click.Path(exists=True, file_okay=False))
+@click.option("--model", "model_path", required=True, type=click.Path(exists=True))
+@click.option("--count", default=8, show_default=True, type=int, help="Members of the family.")
+@click.option("--epsilon", default=0.2, show_default=True, type=float, help="Random-walk step size.")
+@click.option("--seed", default=0, show_default=True, type=int)
+@click.option("--cycles", "n_cycles", default=4, show_default=True, type=int)
+@click.option("-o", "--output", required=True, type=click.Path(file_okay=False), help="Folder for the members.")
+def family(query, database_dir, model_path, count, epsilon, seed, n_cycles, output):
+    """A family of distinct gaits, all still similar to the capture QUERY (paper section 5.4)."""
+    from .family import family as run
+
+    database = _database(database_dir)
+    folder = _output_folder(output)
+    motions, report = run(query, database, _model(model_path, database), count=count, epsilon=epsilon, seed=seed,
+                          n_cycles=n_cycles)
+    report["files"] = _save_all(motions, folder, "member")
+    _write_json(folder / "family.json", report)
+    click.echo(f"{folder}: {len(motions)} members, min pairwise descriptor distance "
+               f"{report['min_pairwise_distance'] or 0:.3f}, {report['rejected_proposals']} proposals rejected")
+
+
+@click.command()
+@click.option("--database", "database_dir", required=True, type=click.Path(exists=True, file_okay=False))
+@click.option("--model", "model_path", type=click.Path(exists=True),
+              help="Trained pair classifier (default: similar = within the nearest quarter of descriptor distances).")
+@click.option("--count", default=12, show_default=True, type=int, help="Walkers in the crowd.")
+@click.option("--epsilon", default=0.2, show_default=True, type=float)
+@click.option("--seed", default=0, show_default=True, type=int)
+@click.option("--cycles", "n_cycles", default=4, show_default=True, type=int)
+@click.option("--render", "video", type=click.Path(dir_okay=False), help="Also render the crowd scene (MP4).")
+@click.option("-o", "--output", required=True, type=click.Path(file_okay=False))
+def crowd(database_dir, model_path, count, epsilon, seed, n_cycles, video, output):
+    """N distinct walkers from a small database: families around several seed walks, on one floor."""
+    from .crowd import crowd as run
+    from .crowd import render_crowd_scene
+
+    database = _database(database_dir)
+    folder = _output_folder(output)
+    model = _model(model_path, database)
+    motions, report = run(database, model, count=count, epsilon=epsilon, seed=seed, n_cycles=n_cycles)
+    report["classifier"] = model_path or "descriptor distance (no model given)"
+    report["files"] = _save_all(motions, folder, "walker")
+    if video:
+        report["render"] = render_crowd_scene(motions, video, seed=seed)
+    _write_json(folder / "crowd.json", report)
+    click.echo(f"{folder}: {len(motions)} walkers from {len(report['seeds'])} seeds, min pairwise descriptor "
+               f"distance {report['min_pairwise_distance'] or 0:.3f}")
+
+
+commands: list[click.Command] = [synthesize, family, crowd]

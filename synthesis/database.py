@@ -27,8 +27,11 @@ import numpy as np
 
 from analysis.descriptor import PHASE_COLUMNS, SimpleCycle, describe
 from motion import Motion, Skeleton
+from motion.cycles import cycles
 from motion.errors import GaitwebError, NotEnoughDataError
+from motion.io import load
 from motion.walker import WalkerParams, walker_skeleton
+from renderer.retarget import retarget
 
 from .blend import average_quaternions
 from .cycle import N_SAMPLES, PhaseCycle, extract_cycle
@@ -50,8 +53,6 @@ def same_topology(a: Skeleton, b: Skeleton) -> bool:
 
 def walk_cycles(motion: Motion) -> list[tuple[float, float]]:
     """Left-foot toe-off → toe-off cycles as (start_frame, end_frame), by the motion core's detector."""
-    from motion.cycles import cycles
-
     bounds = [(c.start_frame, c.end_frame) for c in cycles(motion, foot="left")]
     if not bounds:
         raise NotEnoughDataError(f"{motion.source or 'motion'}: no complete left-foot gait cycle")
@@ -97,8 +98,6 @@ def make_entry(motion: Motion, reference: Skeleton, n_samples: int = N_SAMPLES) 
     if same_topology(walk.skeleton, reference):
         walk = walk.copy(local_translations=None)
     else:
-        from renderer.retarget import retarget
-
         walk = retarget(walk, reference)
     cycles = [extract_cycle(walk, a, b, n_samples) for a, b in bounds]
     equal = np.full(len(cycles), 1.0 / len(cycles))
@@ -200,8 +199,6 @@ class GaitDatabase:
     @classmethod
     def open(cls, folder: str | os.PathLike, *, progress: Callable[[str], None] | None = None) -> GaitDatabase:
         """The database of the walks under ``folder`` (recursively), from its cache where up to date."""
-        from motion.io import load
-
         root = Path(folder)
         if not root.is_dir():
             raise GaitwebError(f"{root}: gait database folder not found")

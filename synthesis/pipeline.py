@@ -23,7 +23,10 @@ import numpy as np
 from analysis.classifier import SIMILAR
 from analysis.descriptor import SimpleCycle, describe
 from motion import Motion, Skeleton
+from motion.cycles import cycles
 from motion.errors import GaitwebError, NotEnoughDataError
+from motion.filters import lowpass
+from motion.io import load, save_bvh
 
 from .blend import blend_arrays, inverse_distance_weights
 from .cycle import PhaseCycle
@@ -41,6 +44,25 @@ class SimilarityModel(Protocol):
 
     def predict_similar(self, x_query: np.ndarray, X_database: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """(labels (N,) with −1 similar / +1 dissimilar, probabilities (N,) of "similar")."""
+
+
+class DescriptorDistanceModel:
+    """A stand-in for a trained classifier where none is given: a walk is "similar" when its standardized
+    descriptor distance is within the ``quantile`` of the database's pairwise distances; the probability
+    is the share of database pairs that are farther apart."""
+
+    def __init__(self, database: GaitDatabase, quantile: float = 0.25):
+        X = database.descriptors
+        pairwise = np.concatenate([descriptor_distances(x, X[i + 1:], database.scale) for i, x in enumerate(X[:-1])]) \
+            if len(X) > 1 else np.ones(1)
+        self.scale = database.scale
+        self.reference = np.sort(pairwise)
+        self.threshold = float(np.quantile(pairwise, quantile))
+
+    def predict_similar(self, x_query: np.ndarray, X_database: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        d = descriptor_distances(x_query, X_database, self.scale)
+        probability = 1.0 - np.searchsorted(self.reference, d) / len(self.reference)
+        return np.where(d <= self.threshold, SIMILAR, -SIMILAR), probability
 
 
 @dataclass
@@ -74,10 +96,6 @@ class Query:
 
 def read_query(query: Motion | str | os.PathLike, timer: Timer | None = None) -> Query:
     """Load (when given a path), low-pass filter, cut into cycles and describe a capture."""
-    from motion.cycles import cycles
-    from motion.filters import lowpass
-    from motion.io import load
-
     timer = timer or Timer()
     with timer.stage("read"):
         capture = query if isinstance(query, Motion) else load(query)
@@ -184,6 +202,17 @@ def looped_motion(cycle: PhaseCycle, n_cycles: int, fps: float = OUTPUT_FPS) -> 
     return motion
 
 
+def gait_from_weights(database: GaitDatabase, indices: np.ndarray, weights: np.ndarray, skeleton: Skeleton,
+                      n_cycles: int, fps: float = OUTPUT_FPS, timer: Timer | None = None) -> tuple[Motion, PhaseCycle]:
+    """A looping, foot-planted walk on ``skeleton`` blended from database walks, and its blended cycle."""
+    timer = timer or Timer()
+    with timer.stage("blend"):
+        cycle = on_skeleton(blended_cycle(database, indices, weights), skeleton)
+    with timer.stage("plant_and_loop"):
+        motion = looped_motion(cycle, n_cycles, fps)
+    return motion, cycle
+
+
 def seam_error(motion: Motion) -> dict:
     """How far the last frame is from the first pose carried forward by the walked distance: joint
     positions (m, largest) once the root's horizontal travel is removed."""
@@ -214,8 +243,6 @@ def synthesize(query: Motion | str | os.PathLike, database: GaitDatabase, model:
                output: str | os.PathLike | None = None, quality: bool = True) -> tuple[Motion, dict]:
     """The personalized (or most dissimilar) gait for a capture, written to ``output`` as BVH when given,
     and the report (selection, weights, timings, quality figures)."""
-    from motion.io import save_bvh
-
     if n_cycles < 1:
         raise GaitwebError(f"--cycles must be at least 1, got {n_cycles}")
     timer = Timer()
@@ -223,14 +250,10 @@ def synthesize(query: Motion | str | os.PathLike, database: GaitDatabase, model:
     with timer.stage("classify"):
         chosen = select(q.descriptor, database, model, dissimilar=dissimilar, max_blend=max_blend,
                         k_fallback=k_fallback)
-    with timer.stage("blend"):
-        cycle = blended_cycle(database, chosen.indices, chosen.weights)
     with timer.stage("retarget"):
         target, proportions = fitted_skeleton(database, q, skeleton)
-        cycle = on_skeleton(cycle, target)
-    with timer.stage("plant_and_loop"):
-        motion = looped_motion(cycle, n_cycles, fps)
-        motion.source = f"synthesis({Path(str(q.capture.source or 'query')).name})"
+    motion, cycle = gait_from_weights(database, chosen.indices, chosen.weights, target, n_cycles, fps, timer)
+    motion.source = f"synthesis({Path(str(q.capture.source or 'query')).name})"
     if output is not None:
         with timer.stage("write"):
             save_bvh(motion, output)
