@@ -261,7 +261,7 @@ def parse_amc(text: str, skeleton: AsfSkeleton, path: str | PathLike | None = No
     rests = [e[1] for e in entries]
     is_marker = np.char.isdigit(names) & (np.char.str_len(np.array(rests, dtype=str)) == 0)
     if not is_marker[0]:
-        raise MotionFormatError(f"expected a frame number before {names[0]!r}", path, int(line_numbers[0]))
+        raise MotionFormatError(f"expected a frame number before {str(names[0])!r}", path, int(line_numbers[0]))
     frame_of_line = np.cumsum(is_marker) - 1
     n_frames = int(is_marker.sum())
 
@@ -269,7 +269,7 @@ def parse_amc(text: str, skeleton: AsfSkeleton, path: str | PathLike | None = No
     unknown = ~is_marker & ~np.isin(names, list(known))
     if unknown.any():
         i = int(np.flatnonzero(unknown)[0])
-        raise MotionFormatError(f"bone {names[i]!r} is not in the ASF skeleton", path, int(line_numbers[i]))
+        raise MotionFormatError(f"bone {str(names[i])!r} is not in the ASF skeleton", path, int(line_numbers[i]))
 
     F, J = n_frames, skeleton.n_joints
     translations = np.broadcast_to(skeleton.offsets, (F, J, 3)).copy()
@@ -330,10 +330,12 @@ def _line_numbers(text: str) -> np.ndarray:
 
 def _first_bad_frame(frames: np.ndarray, n_frames: int) -> int:
     """First frame index where a bone's per-frame line sequence departs from 0, 1, 2, …"""
-    expected = np.arange(n_frames)
     m = min(len(frames), n_frames)
-    bad = np.flatnonzero(frames[:m] != expected[:m])
-    return int(bad[0]) if bad.size else min(m, n_frames - 1)
+    bad = np.flatnonzero(frames[:m] != np.arange(m))
+    if not bad.size:  # a prefix is right: the first frame after it lacks the bone
+        return min(m, n_frames - 1)
+    k = int(bad[0])
+    return min(int(frames[k]), k)  # ahead: frame k lacks it; behind: frame frames[k] repeats it
 
 
 def _values(rests: list[str], rows: np.ndarray, width: int, name: str, path, line_numbers) -> np.ndarray:
