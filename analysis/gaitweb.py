@@ -191,9 +191,12 @@ class GaitWeb:
         """
         if not webs:
             raise GaitwebError("merge: no gait-webs given")
-        answers = pd.concat([web.answers() for web in webs], ignore_index=True)
+        answers = pd.concat([web.answers() for web in webs], ignore_index=True).drop(columns="recoded")
+        motions = _motion_union(answers)
+        answers["motion"] = answers["participant"].map(motions)
+        answers["reference_motion"] = answers["reference"].map(motions)
         keys = ["participant", "reference", "study", "question"]
-        answers = answers.drop(columns="recoded").drop_duplicates()
+        answers = answers.drop_duplicates()
         clash = answers.duplicated(keys, keep=False)
         if clash.any():
             first = answers[clash].iloc[0]
@@ -383,6 +386,15 @@ def _checked_times(values: pd.Series, where: Sequence[str]) -> pd.Series:
         raise ResponsesError(f"{where[first]}: column 'response_time_s' {values.iloc[first]!r} is not a "
                              "non-negative number of seconds")
     return numbers.astype(float)
+
+
+def _motion_union(answers: pd.DataFrame) -> pd.Series:
+    """Subject → all its motions (";"-joined), gathered from both roles over every answer."""
+    pieces = pd.concat([answers[["participant", "motion"]].set_axis(["subject", "motion"], axis=1),
+                        answers[["reference", "reference_motion"]].set_axis(["subject", "motion"], axis=1)])
+    pieces = pieces[pieces["motion"].map(lambda v: not _blank(v))]
+    return pieces.groupby("subject")["motion"].agg(
+        lambda values: ";".join(sorted({m for value in values for m in str(value).split(";")})))
 
 
 def _add_nodes(graph: nx.MultiDiGraph, table: pd.DataFrame, where: Sequence[str]) -> None:

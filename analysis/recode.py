@@ -42,6 +42,8 @@ class AnswerError(GaitwebError):
     """An answer value is out of range; the message names the field, the value and where it came from."""
 
     def __init__(self, field: str, value: object, expected: str, where: str = ""):
+        if isinstance(value, np.generic):
+            value = value.item()
         self.field = field
         self.value = value
         prefix = f"{where}: " if where else ""
