@@ -1,0 +1,113 @@
+"""A participant in real headless Chromium: invitation link → consent → demographics → instructions →
+every trial (waiting for each video to play through, answering by keyboard and by click) → completion;
+then the researcher's export holds exactly those answers, recoded correctly for both sides."""
+
+from __future__ import annotations
+
+import shutil
+import threading
+
+import pytest
+from sqlalchemy import select
+from study_support import build_study, make_config
+from werkzeug.serving import make_server
+
+from study import create_app, db, exports
+from study.models import Participant, Study
+
+pytestmark = [pytest.mark.browser, pytest.mark.slow]
+CHROMIUM, DRIVER = "/usr/bin/chromium", "/usr/bin/chromedriver"
+
+
+@pytest.fixture
+def browser():
+    if not (shutil.which(CHROMIUM) and shutil.which(DRIVER)):
+        pytest.skip("Debian chromium and chromium-driver are not installed (make setup installs them)")
+    from selenium import webdriver
+    from selenium.webdriver.chrome.service import Service
+
+    options = webdriver.ChromeOptions()
+    options.binary_location = CHROMIUM
+    for flag in ("--headless=new", "--no-sandbox", "--disable-gpu", "--disable-background-networking",
+                 "--disable-component-update", "--autoplay-policy=no-user-gesture-required",
+                 "--window-size=420,900"):  # a phone-sized window: the scale must not scroll sideways
+        options.add_argument(flag)
+    driver = webdriver.Chrome(service=Service(DRIVER), options=options)
+    driver.set_page_load_timeout(30)
+    yield driver
+    driver.quit()
+
+
+@pytest.fixture
+def served(tmp_path):
+    app = create_app(make_config(tmp_path))
+    server = make_server("127.0.0.1", 0, app, threaded=True)
+    thread = threading.Thread(target=server.serve_forever, daemon=True)
+    thread.start()
+    yield app, f"http://127.0.0.1:{server.server_port}"
+    server.shutdown()
+
+
+def test_participant_completes_the_survey_in_chromium(browser, served):
+    from selenium.webdriver.common.by import By
+    from selenium.webdriver.support import expected_conditions as ec
+    from selenium.webdriver.support.ui import WebDriverWait
+
+    app, base = served
+    _, links = build_study(app, [("A", "female"), ("B", "female"), ("C", "female")], n_2afc_pairs=2,
+                           completion_code="THANKS-42")
+    wait = WebDriverWait(browser, 20)
+    browser.get(links["A"].replace("http://localhost", base))
+    wait.until(ec.element_to_be_clickable((By.ID, "agree"))).click()
+    assert browser.current_url == f"{base}/p/demographics"  # the token left the address bar
+    browser.find_element(By.CSS_SELECTOR, 'input[name="gender"][value="female"]').click()
+    browser.find_element(By.ID, "age").send_keys("29")
+    browser.find_element(By.ID, "continue").click()
+    wait.until(ec.element_to_be_clickable((By.ID, "start"))).click()
+
+    chosen: dict[tuple[int, str], int] = {}
+    for position in range(4):
+        trial = wait.until(ec.presence_of_element_located((By.ID, "trial")))
+        assert f"Video {position + 1} of 4" in browser.find_element(By.ID, "progress-text").text
+        questions = trial.get_attribute("data-questions").split(",")
+        first = browser.find_element(By.CSS_SELECTOR, f'fieldset[data-question="{questions[0]}"]')
+        assert first.get_attribute("disabled") is not None  # closed until the video has played through
+        wait.until(lambda d: d.find_element(By.CSS_SELECTOR, "fieldset.question").get_attribute("disabled") is None)
+        assert browser.execute_script("return document.getElementById('pair-video').ended")
+        if questions == ["choice"]:
+            value = 1 + position % 2
+            browser.find_element(By.CSS_SELECTOR, f'input[name="choice"][value="{value}"]').find_element(
+                By.XPATH, "..").click()
+            chosen[(position, "choice")] = value
+        else:
+            q1 = 2 + position  # by keyboard: keys 1–7 answer the focused question
+            browser.switch_to.active_element.send_keys(str(q1))
+            chosen[(position, "q1")] = q1
+            wait.until(lambda d, v=q1: d.find_element(By.CSS_SELECTOR, f'input[name="q1"][value="{v}"]').is_selected())
+            wait.until(ec.text_to_be_present_in_element((By.ID, "status"), "Saved"))
+            q2 = 7 - position
+            browser.find_element(By.CSS_SELECTOR, f'input[name="q2"][value="{q2}"]').find_element(By.XPATH, "..").click()
+            chosen[(position, "q2")] = q2
+        assert browser.execute_script("return document.documentElement.scrollWidth <= window.innerWidth")
+        wait.until(ec.element_to_be_clickable((By.ID, "next"))).click()
+
+    wait.until(ec.url_to_be(f"{base}/p/complete"))
+    assert browser.find_element(By.ID, "completion-code").text == "THANKS-42"
+
+    with app.app_context():
+        s = db.session()
+        study = s.scalar(select(Study))
+        person = s.scalar(select(Participant).where(Participant.code == "A"))
+        assert person.finished_at is not None and person.reported_age == 29
+        sides = {t.position: t.own_side for t in person.trials}
+        tidy = exports.tidy_responses(s, study)
+    assert {(r.position, r.question.lower()): r.response for r in tidy.itertuples()} == chosen
+    assert set(sides.values()) == {"left", "right"}  # both sides occur, so both recodings are checked
+    for row in tidy.itertuples():
+        side = sides[row.position]
+        assert row.own_side == side
+        if row.question == "choice":
+            assert row.chose_own == (("left", "right")[row.response - 1] == side)
+        else:
+            assert row.recoded == (row.response if side == "left" else 8 - row.response)
+            assert row.response_time_s > 0
