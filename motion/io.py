@@ -122,11 +122,17 @@ def save_bvh(motion: Motion, path: str | PathLike) -> None:
     """Write ``motion`` as BVH atomically: a temporary file in the same folder, then a rename."""
     path = Path(path)
     text = format_bvh(motion)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    try:
+        fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    except OSError as err:
+        raise MotionFormatError(f"cannot write: {err.strerror or err}", path) from err
     try:
         with os.fdopen(fd, "w", encoding="utf-8", newline="\n") as fh:
             fh.write(text)
         os.replace(tmp, path)
+    except OSError as err:
+        Path(tmp).unlink(missing_ok=True)
+        raise MotionFormatError(f"cannot write: {err.strerror or err}", path) from err
     except BaseException:
         Path(tmp).unlink(missing_ok=True)
         raise
