@@ -19,6 +19,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 import pandas as pd
+from scipy.stats import circstd
 from sklearn.base import BaseEstimator, clone
 from sklearn.model_selection import KFold, RepeatedStratifiedKFold
 
@@ -185,3 +186,36 @@ def summary(reports: dict[str, dict[str, pd.DataFrame]]) -> dict:
                 for row in table.index
             }
     return out
+
+
+def feature_distances(X: np.ndarray, circular: np.ndarray | None = None) -> np.ndarray:
+    """Pairwise distances (n, n) between feature rows, each feature z-scored over the rows; ``circular``
+    columns (phases, radians) use the wrapped difference scaled by their circular standard deviation."""
+    X = np.asarray(X, dtype=np.float64)
+    diff = X[:, None, :] - X[None, :, :]
+    linear = np.ones(X.shape[1], dtype=bool)
+    if circular is not None and len(circular):
+        linear[circular] = False
+        diff[..., circular] = np.angle(np.exp(1j * diff[..., circular]))
+        spread = circstd(X[:, circular], high=np.pi, low=-np.pi, axis=0)
+        diff[..., circular] /= np.where(spread > 0, spread, 1.0)
+    spread = X[:, linear].std(axis=0)
+    diff[..., linear] /= np.where(spread > 0, spread, 1.0)
+    return np.linalg.norm(diff, axis=-1)
+
+
+def rank1_identification(distances: np.ndarray, subjects: np.ndarray) -> np.ndarray:
+    """For every walk whose subject has another walk: is its nearest other walk the same subject's?"""
+    subjects = np.asarray(subjects)
+    d = np.array(distances, dtype=np.float64)
+    np.fill_diagonal(d, np.inf)
+    has_mate = (subjects[:, None] == subjects[None, :]).sum(axis=1) > 1
+    nearest = np.argmin(d, axis=1)
+    return (subjects[nearest] == subjects)[has_mate]
+
+
+def rank1_chance(subjects: np.ndarray) -> float:
+    """Expected rank-1 rate of a random nearest walk: mean over queries of (own other walks) / (other walks)."""
+    subjects = np.asarray(subjects)
+    same = (subjects[:, None] == subjects[None, :]).sum(axis=1) - 1
+    return float(np.mean(same[same > 0] / (len(subjects) - 1)))

@@ -30,7 +30,15 @@ from sklearn.preprocessing import StandardScaler
 from motion.filters import lowpass
 from motion.motion import Motion
 
-from .descriptor import ANGLES, DESCRIPTOR_NAMES, QUARTERS, CycleLike, describe_cycles, detect_cycles
+from .descriptor import (
+    ANGLES,
+    DESCRIPTOR_NAMES,
+    QUARTERS,
+    CycleLike,
+    DescriptorError,
+    describe_cycles,
+    detect_cycles,
+)
 
 ROBUST_VERSION = 1
 GRAVITY = 9.81
@@ -44,6 +52,7 @@ ROBUST_NAMES: tuple[str, ...] = (
 )
 """19 names: left hip (A [rad], c [rad]); right hip and both forearms (A cos Δφ, A sin Δφ, c) [rad] with Δφ
 the phase after the left hip's; hand distance / leg length per quarter; v / √(g·leg) per quarter."""
+QUARTER_COLUMNS = np.arange(len(ROBUST_NAMES) - 2 * QUARTERS, len(ROBUST_NAMES))
 
 
 def _col(name: str) -> int:
@@ -62,13 +71,31 @@ def leg_length(motion: Motion) -> float:
     return float(np.nanmedian(np.concatenate(lengths)))
 
 
-def robust_cycles(motion: Motion, *, cycles: Sequence[CycleLike] | None = None, foot: str = "left",
+def robust_cycles(motion: Motion, *, cycles: Sequence[CycleLike] | None = None, foot: str = "both",
                   cutoff_hz: float = DEFAULT_CUTOFF_HZ) -> np.ndarray:
-    """Per-cycle robust features (n_cycles, 19); cycles are found on the unfiltered motion by default."""
-    cycles = detect_cycles(motion, foot) if cycles is None else cycles
+    """Per-cycle robust features (n_cycles, 19), cycles found on the unfiltered motion by default.
+
+    With ``foot="both"`` the right foot's cycles count too: relative phases, amplitudes and offsets do not
+    depend on the reference toe-off, and a right-foot cycle's quarters are the left-foot quarters shifted
+    by half a cycle (two quarters), so they are rolled back into left-foot order — twice the cycles of a
+    short sensor clip.
+    """
+    feet = ("left", "right") if foot == "both" else (foot,)
     smooth = lowpass(motion.as_positions(), cutoff_hz=cutoff_hz) if cutoff_hz else motion
-    paper = describe_cycles(smooth, cycles=cycles, foot=foot)
-    return robust_from_paper(paper, leg_length(smooth))
+    leg_m = leg_length(smooth)
+    rows = []
+    for side in feet:
+        side_cycles = detect_cycles(motion, side) if cycles is None else [c for c in cycles if c.foot == side]
+        if not side_cycles:
+            continue
+        features = robust_from_paper(describe_cycles(smooth, cycles=side_cycles, foot=side), leg_m)
+        if side == "right" and foot == "both":
+            features[:, QUARTER_COLUMNS] = np.roll(features[:, QUARTER_COLUMNS].reshape(-1, 2, QUARTERS),
+                                                   QUARTERS // 2, axis=2).reshape(-1, 2 * QUARTERS)
+        rows.append(features)
+    if not rows:
+        raise DescriptorError(f"{motion.source or 'motion'}: no complete gait cycle (toe-off to toe-off) found")
+    return np.vstack(rows)
 
 
 def robust_from_paper(paper: np.ndarray, leg_m: float) -> np.ndarray:
@@ -84,7 +111,7 @@ def robust_from_paper(paper: np.ndarray, leg_m: float) -> np.ndarray:
     return np.column_stack([*columns, hands, speed])
 
 
-def robust_features(motion: Motion, *, cycles: Sequence[CycleLike] | None = None, foot: str = "left",
+def robust_features(motion: Motion, *, cycles: Sequence[CycleLike] | None = None, foot: str = "both",
                     cutoff_hz: float = DEFAULT_CUTOFF_HZ) -> np.ndarray:
     """The walk's 19 robust features: the mean over its cycles (all features are linear, no circular mean)."""
     return robust_cycles(motion, cycles=cycles, foot=foot, cutoff_hz=cutoff_hz).mean(axis=0)

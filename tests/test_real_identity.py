@@ -1,0 +1,131 @@
+"""On the real walks in ../shared/data, walks of one person are nearer in descriptor space than walks of
+different people: rank-1 identification for the paper's descriptor and the robust variant.
+
+Threshold: a one-sided exact binomial test against chance at α = 0.01. Chance is the rate at which a
+random other walk is the same person's (1/(n−1) for two walks per person); the test demands at least the
+smallest number of hits k with P(X ≥ k | chance) < 0.01, e.g. 5 of 24 UCalgary queries (chance 4 %).
+Duplicated recordings (UCalgary sub10 is a byte copy of sub4) are dropped by content hash, or a query
+would find its own copy. Walks without a complete cycle (UCalgary sub7 run 1 for the left foot) are
+listed and left out.
+"""
+
+from __future__ import annotations
+
+import hashlib
+from pathlib import Path
+
+import numpy as np
+import pytest
+from scipy.stats import binom, mannwhitneyu
+
+from analysis.descriptor import PHASE_COLUMNS, DescriptorError, describe_cycles, mean_descriptor
+from analysis.evaluation import feature_distances, rank1_chance, rank1_identification
+from analysis.robust import RepeatabilityWeighting, robust_cycles
+from motion.io import load
+
+ALPHA = 0.01
+CMU_WALKS = {"S02": ["cmu_mb_bvh_01-09/02_01.bvh", "cmu_mb_bvh_01-09/02_02.bvh"],
+             "S07": ["cmu_mb_bvh_01-09/07_01.bvh", "cmu_mb_bvh_01-09/07_02.bvh", "cmu_mb_bvh_01-09/07_04.bvh"],
+             "S08": ["cmu_mb_bvh_01-09/08_01.bvh", "cmu_mb_bvh_01-09/08_02.bvh", "cmu_mb_bvh_01-09/08_04.bvh"],
+             "S16": ["cmu_asfamc/S16/16_15.amc", "cmu_asfamc/S16/origin1.amc"]}
+
+
+def _walks(data: Path) -> dict[str, list[tuple[str, Path]]]:
+    andersson = sorted(data.glob("kinect/andersson_kinectgait/Person*/[12].txt"))
+    ucalgary = sorted(data.glob("kinect/ucalgary_btlabs/sub*/Run*/*_N.csv"),
+                      key=lambda p: (int(p.parts[-3].removeprefix("sub")), p.name))      # sub4 before its copy sub10
+    return {
+        "Andersson Kinect v1": [(p.parent.name, p) for p in andersson],
+        "UCalgary Kinect v2": [(p.parts[-3], p) for p in ucalgary],
+        "CMU mocap": [(s, data / "mocap" / f) for s, files in CMU_WALKS.items() for f in files],
+        # S35 is listed in the brief but not staged in ../shared/data (SOURCES.md); S16's 16_15.bvh is the
+        # same take as 16_15.amc, so only the AMC counts.
+    }
+
+
+@pytest.fixture(scope="module")
+def identification(shared_data: Path) -> dict[str, dict]:
+    results = {}
+    for dataset, walks in _walks(shared_data).items():
+        seen, subjects, paper, robust, skipped = set(), [], [], [], []
+        for subject, path in walks:
+            digest = hashlib.sha256(path.read_bytes()).hexdigest()
+            if digest in seen:
+                skipped.append(f"{path.name} (duplicate)")
+                continue
+            seen.add(digest)
+            motion = load(path)
+            try:
+                paper_row = mean_descriptor(describe_cycles(motion))
+                robust_row = robust_cycles(motion).mean(axis=0)
+            except DescriptorError:
+                skipped.append(f"{subject}/{path.name} (no cycle)")
+                continue
+            subjects.append(subject)
+            paper.append(paper_row)
+            robust.append(robust_row)
+        subjects, paper, robust = np.array(subjects), np.array(paper), np.array(robust)
+        results[dataset] = {
+            "subjects": subjects, "paper": paper, "robust": robust, "skipped": skipped,
+            "paper_hits": rank1_identification(feature_distances(paper, PHASE_COLUMNS), subjects),
+            "robust_hits": rank1_identification(feature_distances(robust), subjects),
+            "weighted_hits": _leave_one_subject_out_weighted(robust, subjects),
+            "chance": rank1_chance(subjects),
+        }
+    _print_table(results)
+    return results
+
+
+def _leave_one_subject_out_weighted(features: np.ndarray, subjects: np.ndarray) -> np.ndarray:
+    """Rank-1 hits with repeatability weights learned on every subject but the query's (no peeking)."""
+    queries = (subjects[:, None] == subjects[None, :]).sum(axis=1) > 1
+    hits = np.zeros(len(subjects), dtype=bool)
+    for subject in np.unique(subjects[queries]):
+        weighted = RepeatabilityWeighting().fit(features[subjects != subject], subjects[subjects != subject])
+        z = weighted.transform(features)
+        d = np.linalg.norm(z[:, None] - z[None, :], axis=-1)
+        mine = subjects == subject
+        hits[mine] = rank1_identification(d, subjects)[mine[queries]]
+    return hits[queries]
+
+
+def _needed(n: int, chance: float) -> int:
+    return next(k for k in range(n + 1) if binom.sf(k - 1, n, chance) < ALPHA)
+
+
+def _print_table(results: dict[str, dict]) -> None:
+    print("\nrank-1 identification (nearest other walk is the same person's)")
+    print(f"{'dataset':22}{'walks':>6}{'people':>7}{'chance':>8}{'needed':>8}{'paper':>8}{'robust':>8}{'weighted':>9}")
+    for dataset, r in results.items():
+        n = len(r["paper_hits"])
+        print(f"{dataset:22}{len(r['subjects']):>6}{len(set(r['subjects'])):>7}{r['chance']:>8.3f}"
+              f"{_needed(n, r['chance']) / n:>8.3f}{r['paper_hits'].mean():>8.3f}{r['robust_hits'].mean():>8.3f}"
+              f"{r['weighted_hits'].mean():>9.3f}   skipped: {', '.join(r['skipped']) or '-'}")
+
+
+@pytest.mark.parametrize("dataset", ["Andersson Kinect v1", "UCalgary Kinect v2", "CMU mocap"])
+@pytest.mark.parametrize("variant", ["paper", "robust"])
+def test_rank1_identification_beats_chance(identification, dataset, variant):
+    r = identification[dataset]
+    hits = r[f"{variant}_hits"]
+    assert len(hits) >= 10, f"too few queries in {dataset}: {len(hits)}"
+    assert hits.sum() >= _needed(len(hits), r["chance"]), (
+        f"{dataset} {variant}: {hits.sum()}/{len(hits)} rank-1 hits, chance {r['chance']:.3f}")
+
+
+@pytest.mark.parametrize("dataset", ["Andersson Kinect v1", "UCalgary Kinect v2", "CMU mocap"])
+def test_same_person_walks_are_nearer_than_other_peoples(identification, dataset):
+    """Within-person distances lie below between-person ones (Mann–Whitney, α = 0.05: only 8 within-person
+    pairs in Andersson and CMU, and pair distances share walks, so the p-value is indicative)."""
+    r = identification[dataset]
+    d = feature_distances(r["paper"], PHASE_COLUMNS)
+    same = r["subjects"][:, None] == r["subjects"][None, :]
+    upper = np.triu(np.ones_like(same), k=1)
+    within, between = d[same & upper], d[~same & upper]
+    assert np.median(within) < np.median(between)
+    assert mannwhitneyu(within, between, alternative="less").pvalue < 0.05
+
+
+def test_duplicates_are_dropped(identification):
+    kept = set(identification["UCalgary Kinect v2"]["subjects"])
+    assert "sub4" in kept and "sub10" not in kept
