@@ -22,6 +22,7 @@ from dataclasses import asdict, dataclass, fields, replace
 import numpy as np
 from scipy.integrate import cumulative_trapezoid
 from scipy.interpolate import CubicSpline
+from scipy.ndimage import maximum_filter1d, uniform_filter1d
 from scipy.spatial.transform import Rotation
 
 from .errors import GaitwebError
@@ -235,6 +236,7 @@ def _rotations(params: WalkerParams, skeleton: Skeleton, phase_left: np.ndarray,
     two_pi = 2 * np.pi
     phi = np.mod(phase_left, 1.0)
     hip_curve, knee_curve, ankle_curve = _leg_curves(params, hip_scale)
+    sf = params.stance_fraction
     leg_length = skeleton.leg_length() + 0.039 * params.height_m
     tilt = deg(params.pelvis_tilt_deg) + deg(1.5) * np.cos(2 * two_pi * phi)
     yaw = -deg(params.pelvis_rotation_deg) * np.cos(two_pi * phi)
@@ -263,10 +265,12 @@ def _rotations(params: WalkerParams, skeleton: Skeleton, phase_left: np.ndarray,
         leg_phase = np.mod(phi - offset, 1.0)
         thigh = scale * hip_curve(leg_phase)
         knee = scale * knee_curve(leg_phase)
-        ankle = scale * ankle_curve(leg_phase)
+        # foot flat from loading response to heel rise: the shank rolls over the planted foot (ankle rocker)
+        flat = _smoothstep((leg_phase / sf - 0.08) / 0.12) * _smoothstep((0.72 - leg_phase / sf) / 0.1)
+        ankle = (1 - flat) * scale * ankle_curve(leg_phase) + flat * (knee - thigh)
         # frontal plane: feet at step width, pelvis swaying over the stance foot, pelvis roll undone
         frontal = -sign * static_adduction - sway / leg_length - roll
-        put(f"{side}UpLeg", "ZXY", frontal, -(thigh + tilt), sign * deg(params.toe_out_deg))
+        put(f"{side}UpLeg", "ZXY", frontal, -(thigh + tilt), sign * deg(params.toe_out_deg) - yaw)
         put(f"{side}Leg", "X", knee)
         put(f"{side}Foot", "X", -ankle)
         arm_phase = leg_phase - 0.05
@@ -281,6 +285,8 @@ def _rotations(params: WalkerParams, skeleton: Skeleton, phase_left: np.ndarray,
 _FEET = ("Left", "Right")
 _CONTACT_M = 0.002          # a foot point this close to the floor is in contact
 _SWING_CLEARANCE_M = 0.012  # least height of the swinging foot at mid-swing
+_KNEE_SOFTNESS_M = 0.012    # the pelvis rides this much below straight-leg height (a soft stance knee)
+_MIN_KNEE_DEG = 4.0         # a planted leg never straightens beyond this knee flexion
 
 
 def _foot_points(params: WalkerParams, motion: Motion) -> np.ndarray:
@@ -329,7 +335,7 @@ def _solve_root(params: WalkerParams, rot: np.ndarray, skeleton: Skeleton, fps: 
     rel = Motion(skeleton, fps, rotations=rot, root_positions=np.zeros((len(rot), 3)))
     points = _foot_points(params, rel)                                   # (F, 2, 2, 3)
     low = points[..., 1].min(axis=2)                                     # (F, 2)
-    height = -(low - _height_slack(leg_phase, params.stance_fraction)).max(axis=1)
+    height = -(low - _height_slack(leg_phase, params.stance_fraction)).max(axis=1) - _KNEE_SOFTNESS_M
     contact = _contact_velocity(points, fps)
     weights = _support_weights(leg_phase, params.stance_fraction)
     root_velocity = -(weights[:, :, None] * contact[..., [0, 2]]).sum(axis=1)
@@ -357,19 +363,20 @@ def _foot_targets(params: WalkerParams, motion: Motion, leg_phase: np.ndarray) -
     hold = _smoothstep((params.stance_fraction - leg_phase) / 0.05) * stance
     shift = np.zeros((n, 2, 3))
     frames = np.arange(n)
-    locked = stance | (low < _CONTACT_M)       # a foot that lands a little early is held from then on
+    # the foot's horizontal motion is cancelled through stance, easing in over the last 5 % of swing so
+    # that the heel lands without sliding
+    lock = np.where(stance, 1.0, _smoothstep((leg_phase - 0.95) / 0.05))
     for f in range(2):
-        moving = velocity[:, f].copy()
+        moving = velocity[:, f] * lock[:, f, None]
         moving[:, 1] = 0.0
-        moving[~locked[:, f]] = 0.0
         travelled = cumulative_trapezoid(moving, dx=1.0 / fps, axis=0, initial=0.0)
-        starts, ends = _runs(locked[:, f])
+        starts, ends = _runs(lock[:, f] > 0)
         for first, last in zip(starts, ends, strict=True):      # one pass per step, not per frame
             shift[first:last + 1, f] = -(travelled[first:last + 1] - travelled[first])
             ease = _smoothstep(1.0 - (frames[last + 1:] - last) / (0.2 * fps))
             shift[last + 1:, f] += shift[last, f] * ease[:, None]
     swing = np.clip((leg_phase - params.stance_fraction) / (1 - params.stance_fraction), 0.0, 1.0)
-    clearance = _SWING_CLEARANCE_M * np.sin(np.pi * swing)
+    clearance = _SWING_CLEARANCE_M * np.sqrt(np.sin(np.pi * swing))    # lands at heel strike, not before
     shift[..., 1] = hold * -low + (1 - hold) * np.maximum(0.0, clearance - low)
     return shift
 
@@ -378,6 +385,26 @@ def _runs(mask: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """First and last index of every run of True in ``mask``."""
     edges = np.flatnonzero(np.diff(np.concatenate([[0], mask.astype(np.int8), [0]])))
     return edges[0::2], edges[1::2] - 1
+
+
+def _reach_deficit(params: WalkerParams, motion: Motion, leg_phase: np.ndarray) -> np.ndarray:
+    """How far (F,) the pelvis must come down so that both planted feet stay within reach of a leg
+    that keeps at least ``_MIN_KNEE_DEG`` of knee flexion (smoothed, never below the need)."""
+    shift = _foot_targets(params, motion, leg_phase)
+    pos = motion.world_positions()
+    sk = motion.skeleton
+    need = np.zeros(motion.n_frames)
+    for f, side in enumerate(_FEET):
+        hip, knee, ankle = (_J[f"{side}UpLeg"], _J[f"{side}Leg"], _J[f"{side}Foot"])
+        thigh, shank = np.linalg.norm(sk.offsets[knee]), np.linalg.norm(sk.offsets[ankle])
+        reach = np.sqrt(thigh**2 + shank**2 + 2 * thigh * shank * np.cos(np.radians(_MIN_KNEE_DEG)))
+        to_target = pos[:, ankle] + shift[:, f] - pos[:, hip]
+        down = np.maximum(-to_target[:, 1], 1e-6)
+        across = np.linalg.norm(to_target[:, [0, 2]], axis=1)
+        fits_down = np.sqrt(np.maximum(reach**2 - across**2, 0.0))
+        need = np.maximum(need, np.where(leg_phase[:, f] < params.stance_fraction, down - fits_down, 0.0))
+    window = max(1, int(round(0.15 * motion.fps)))
+    return uniform_filter1d(maximum_filter1d(np.maximum(need, 0.0), window), window)
 
 
 def _lock_feet(params: WalkerParams, motion: Motion, leg_phase: np.ndarray) -> np.ndarray:
@@ -482,6 +509,8 @@ def generate_walker(params_or_seed: WalkerParams | int, *, duration_s: float = 6
     root = _solve_root(params, rot, skeleton, fps, leg_phase)
     motion = Motion(skeleton, fps, rotations=rot, root_positions=root, format="walker",
                     source=f"walker(seed={int(params_or_seed)})" if from_seed else "walker(params)")
+    root[:, 1] -= _reach_deficit(params, motion, leg_phase)
+    motion = motion.copy(root_positions=root)
     motion = motion.copy(rotations=_flatten_toes(_lock_feet(params, motion, leg_phase), skeleton, fps))
     motion.meta.update({
         "walker": params.as_dict(),
