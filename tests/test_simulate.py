@@ -1,0 +1,115 @@
+"""Simulated participants: answers as the study stores them, the model's effects, power analysis."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from analysis.gaitweb import REQUIRED_COLUMNS, GaitWeb
+from analysis.recode import recode_series
+from analysis.simulate import ParticipantModel, make_gaits, power_curve, simulate_study
+from motion.errors import GaitwebError
+
+
+def recoded(answers):
+    return recode_series(answers["response"], answers["own_side"])
+
+
+def test_answers_are_stored_like_the_study_stores_them(tmp_path):
+    study = simulate_study(25, 5, seed=11)
+    answers = study.answers
+    assert set(REQUIRED_COLUMNS) <= set(answers.columns)
+    assert set(answers["response"]) <= set(range(1, 8)) and set(answers["own_side"]) == {"left", "right"}
+    assert len(answers) == 2 * 25 * 5
+    assert (answers["gender"] == answers["reference_gender"]).all()
+    assert (answers["participant"] != answers["reference"]).all()
+    per_participant = answers[answers["question"] == "Q2"].groupby("participant")["reference"]
+    assert (per_participant.nunique() == 5).all()
+    # Q1 and Q2 of one trial are asked on the same screen.
+    sides = answers.pivot_table(index=["participant", "reference"], columns="question", values="own_side",
+                                aggfunc="first")
+    assert (sides["Q1"] == sides["Q2"]).all()
+    path = study.to_csv(tmp_path / "sim.csv")
+    web = GaitWeb.from_responses_csv(path)
+    assert web.graph.number_of_edges() == 125 and len(web) == 25
+    assert 90 <= len(web.labelled_pairs()) <= 125
+
+
+def test_seed_makes_it_reproducible():
+    first, again, other = (simulate_study(20, 4, seed=s).answers for s in (5, 5, 6))
+    assert first.equals(again)
+    assert not first["response"].equals(other["response"])
+
+
+def test_nearer_gaits_are_accepted_more_often():
+    study = simulate_study(300, 5, seed=1, model=ParticipantModel(lapse=0.0))
+    truth = study.truth[study.truth["question"] == "Q2"]
+    answers = recoded(study.answers)[truth.index]
+    near = truth["distance"] < truth["distance"].quantile(0.25)
+    far = truth["distance"] > truth["distance"].quantile(0.75)
+    assert answers[near].mean() > answers[far].mean() + 1.0
+    q2 = recoded(study.answers[study.answers["question"] == "Q2"])
+    assert 0.5 < (q2 <= 3).mean() < 0.75                   # the paper's 61 % recognition, roughly
+
+
+def test_side_bias_acts_on_the_screen_not_on_the_recoded_scale():
+    model = ParticipantModel(slope=0.0, side_bias=1.5, side_bias_sd=0.0, lapse=0.0, q1_noise=0.0)
+    answers = simulate_study(300, 5, seed=2, model=model).answers
+    assert answers["response"].mean() < 3.5                # pulled towards "Left much better"
+    assert abs(recoded(answers).mean() - 4.0) < 0.25       # but not towards either gait
+
+
+def test_full_lapse_gives_uniform_answers():
+    answers = simulate_study(300, 5, seed=3, model=ParticipantModel(lapse=1.0)).answers
+    shares = np.bincount(answers["response"], minlength=8)[1:] / len(answers)
+    assert np.all(np.abs(shares - 1 / 7) < 0.03)
+
+
+def test_asymmetry_comes_from_participant_sensitivity():
+    def latent_gap(sd: float) -> float:
+        """Mean |η(i→j) − η(j→i)| over pairs judged both ways (every same-gender pair here)."""
+        study = simulate_study(20, 9, seed=4, model=ParticipantModel(sensitivity_sd=sd, distance_noise=0.0))
+        truth = study.truth[study.truth["question"] == "Q2"]
+        keyed = truth.set_index(["participant", "reference"])["latent"]
+        reverse = keyed.copy()
+        reverse.index = reverse.index.swaplevel()
+        return float((keyed - reverse.reindex(keyed.index)).abs().mean())
+
+    assert latent_gap(0.0) == pytest.approx(0.0, abs=1e-12)      # without sensitivity, perception is symmetric
+    assert latent_gap(0.5) > 0.3
+
+
+def test_latent_gaits_and_bad_parameters():
+    gaits = make_gaits(10, seed=0, source="latent", latent_dims=4)
+    assert gaits.embedding.shape == (10, 4) and gaits.params is None
+    study = simulate_study(10, 3, seed=0, gaits=gaits)
+    assert len(study.answers) == 2 * 10 * 3
+    with pytest.raises(GaitwebError, match="use source='walker'"):
+        study.write_motions("unused")
+    with pytest.raises(GaitwebError, match="cutpoints"):
+        ParticipantModel(cutpoints=(1, 2, 3))
+    with pytest.raises(GaitwebError, match="unknown perceptual parameters"):
+        ParticipantModel(weights={"height_m": 2.0})
+    with pytest.raises(GaitwebError, match="at least 2 participants"):
+        simulate_study(1, 5)
+
+
+def test_walker_gaits_become_motion_files(tmp_path):
+    from motion.io import load
+
+    study = simulate_study(4, 1, seed=0)
+    paths = study.write_motions(tmp_path)
+    assert [p.name for p in paths] == ["P001.bvh", "P002.bvh", "P003.bvh", "P004.bvh"]
+    assert set(study.answers["motion"]) == {p.name for p in paths}
+    motion = load(paths[0])
+    assert motion.n_frames > 100
+
+
+def test_power_curve_runs_grouped_cross_validation():
+    curve = power_curve([16, 60], features="params", n_repeats=2, n_boot=50, target_f1=0.0, seed=0)
+    assert curve["n_participants"].tolist() == [16, 60]
+    assert (curve["n_labelled"] > 0).all() and curve["n_labelled"].is_monotonic_increasing
+    assert ((curve["f1_macro"] >= 0) & (curve["f1_macro"] <= 1)).all()
+    assert (curve["f1_macro_lo"] <= curve["f1_macro"]).all() and (curve["f1_macro"] <= curve["f1_macro_hi"]).all()
+    assert curve["reaches_target"].all()
+    assert curve["test_pairs_per_trial"].iloc[1] > curve["test_pairs_per_trial"].iloc[0]
