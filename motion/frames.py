@@ -29,6 +29,7 @@ PRIOR_WEIGHT_M2 = 0.02 ** 2  # how strongly the floor normal is pulled towards t
 STANDING_SPEED = 0.15  # m/s below which the walker is taken to stand and the heading comes from the body
 MAX_TILT_FROM_BODY_DEG = 25.0  # a floor normal farther than this from the body's up is rejected
 WALKING_SPEED = 0.4  # m/s over the stance foot needed to call the sensor a follower
+STRAIGHTNESS = 0.97  # net displacement / path length above which a walk counts as straight
 FOLLOWING_RATIO = 0.4  # pelvis speed / stance-relative speed below which the sensor follows the walker
 
 
@@ -221,10 +222,11 @@ def to_walker_frame(motion: Motion, floor: Floor | None = None) -> Motion:
     pelvis = levelled.pelvis_trajectory()
     warnings: list[str] = []
     window = slice(0, max(2, min(motion.n_frames, int(round(1.5 * motion.fps)))))
-    path = _fill_forward_back(pelvis)[:, [0, 2]]
+    stride = max(3, int(round(motion.fps)))
+    path = _nan_smooth(_fill_forward_back(pelvis), stride)[:, [0, 2]]  # sway and jitter averaged out
     net = path[-1] - path[0]
     length = float(np.sum(np.linalg.norm(np.diff(path, axis=0), axis=1)))
-    if not progress.sensor_follows and np.linalg.norm(net) > 1.0 and np.linalg.norm(net) > 0.8 * length:
+    if not progress.sensor_follows and np.linalg.norm(net) > 1.0 and np.linalg.norm(net) > STRAIGHTNESS * length:
         main = np.array([net[0], 0.0, net[1]])  # a straight walk: the pelvis path's direction
     else:
         main = np.nanmean(headings[window], axis=0)

@@ -55,6 +55,7 @@ MIN_JUMP_M = 0.4
 TORSO_CHANGE = 0.25
 LEG_BONE_TOLERANCE = 0.4
 FOV_MARGIN_DEG = 0.0
+MAX_FLOOR_RMS = 0.04  # m
 MIN_PELVIS_HEIGHT, MAX_PELVIS_HEIGHT = 0.5, 1.4  # m above the floor fitted to the foot joints
 
 
@@ -213,7 +214,7 @@ def _classify_header(cells: list[str], path=None) -> _Columns:
         slots[axis] = i
         last_joint = joint
     complete = {j: c for j, c in joints.items() if None not in c}
-    ignored += [j for j in joints if j not in complete]
+    ignored += [cells[i] for j, c in joints.items() if j not in complete for i in c if i is not None]
     return _Columns(complete, states, time, time_name, floor, ignored)
 
 
@@ -742,6 +743,12 @@ def _clean(motion: Motion, sensor: str | None, max_gap_s: float) -> list[Motion]
             joined[-1] = (joined[-1][0], b)
         else:
             joined.append((a, b))
+    trimmed = []
+    for a, b in joined:  # a piece never starts or ends on frames whose legs were blanked (no extrapolation)
+        good = np.flatnonzero(~legs_bad[a:b])
+        if len(good):
+            trimmed.append((a + int(good[0]), a + int(good[-1]) + 1))
+    joined = trimmed
     short = [(a, b) for a, b in joined if (b - a) / fps < MIN_SEGMENT_S]
     if short:
         warn.append(f"{len(short)} piece(s) shorter than {MIN_SEGMENT_S:g} s after cleaning dropped: "
@@ -836,6 +843,10 @@ def _walker_or_camera(motion: Motion) -> Motion:
         kept = motion.copy()
         kept.warnings.append(f"left in camera space: {err}")
         return kept
+    if walker.meta["floor_rms_m"] > MAX_FLOOR_RMS:
+        walker.warnings.append(f"the stance feet scatter {100 * walker.meta['floor_rms_m']:.0f} cm about the fitted "
+                               "floor: foot tracking is poor and the floor estimate unreliable")
+        walker.meta["flags"] = sorted({*walker.meta.get("flags", []), "unreliable_floor"})
     height = float(np.nanmedian(walker.pelvis_trajectory()[:, 1]))
     if walker.skeleton.has("pelvis") and not MIN_PELVIS_HEIGHT <= height <= MAX_PELVIS_HEIGHT:
         walker.warnings.append(f"implausible pelvis height {height:.2f} m above the fitted floor: the legs "

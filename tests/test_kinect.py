@@ -1,0 +1,445 @@
+"""Kinect-class readers, camera → walker frame, and detection of bad sensor recordings.
+
+Real files: /work/shared/data/kinect (Andersson long text, UCalgary wide CSV, GaitKinect .skl TSV).
+Synthetic walks are built here from a simple stance/swing foot model, so the expected result is known.
+"""
+
+from __future__ import annotations
+
+import json
+import warnings
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+from scipy.spatial.transform import Rotation
+
+from motion import Motion, MotionFormatError
+from motion.formats.kinect import parse_kinect, read_kinect, sniff_kinect
+from motion.motion import NOT_TRACKED
+
+KINECT = "kinect"
+
+
+def kinect_files(root: Path) -> list[Path]:
+    folder = root / KINECT
+    return sorted([*folder.glob("andersson_kinectgait/Person*/*.txt"), *folder.glob("ucalgary_btlabs/*/*/*.csv"),
+                   *folder.glob("gaitkinect_ranbernstein/*/*.skl")])
+
+
+# ----------------------------------------------------------------------------- synthetic walks
+V2_NAMES = ["SpineBase", "SpineMid", "SpineShoulder", "Neck", "Head", "ShoulderLeft", "ElbowLeft", "WristLeft",
+            "ShoulderRight", "ElbowRight", "WristRight", "HipLeft", "KneeLeft", "AnkleLeft", "FootLeft",
+            "HipRight", "KneeRight", "AnkleRight", "FootRight"]
+
+
+def two_bone_knee(hip: np.ndarray, ankle: np.ndarray, thigh: float = 0.48, shin: float = 0.46) -> np.ndarray:
+    """Knee position bending forward (+Z) between hip and ankle, bones of fixed length."""
+    d = np.minimum(np.linalg.norm(ankle - hip, axis=1, keepdims=True), thigh + shin - 1e-6)
+    u = (ankle - hip) / np.linalg.norm(ankle - hip, axis=1, keepdims=True)
+    along = (thigh**2 - shin**2 + d**2) / (2 * d)
+    w = np.array([0.0, 0.0, 1.0]) - u[:, 2:3] * u
+    w /= np.linalg.norm(w, axis=1, keepdims=True)
+    return hip + along * u + np.sqrt(np.maximum(thigh**2 - along**2, 0)) * w
+
+
+def synthetic_walk(duration: float = 4.0, fps: float = 30.0, speed: float = 1.2, period: float = 1.1,
+                   curve_radius: float | None = None) -> np.ndarray:
+    """(F, 19, 3) Kinect v2 joint positions of a walk in the walker frame (Y up, +Z forward, +X left, origin
+    on the floor under the first-frame pelvis). Stance feet stay put on y = 0; with ``curve_radius`` the
+    path bends to the left on a circle."""
+    t = np.arange(int(duration * fps)) / fps
+    stride = speed * period
+    s = speed * t  # distance walked
+    body = {}
+    pelvis_h = 0.95 + 0.02 * np.cos(4 * np.pi * t / period)
+    local = {"SpineBase": (0, 0, 0), "SpineMid": (0, 0.25, 0), "SpineShoulder": (0, 0.5, 0), "Neck": (0, 0.58, 0),
+             "Head": (0, 0.72, 0.02), "ShoulderLeft": (0.18, 0.48, 0), "ShoulderRight": (-0.18, 0.48, 0),
+             "HipLeft": (0.09, -0.05, 0), "HipRight": (-0.09, -0.05, 0)}
+    for name, (x, y, z) in local.items():
+        body[name] = np.stack([np.full_like(t, x), pelvis_h + y, s + z], axis=1)
+    for side, sign, phase in (("Left", 1, 0.0), ("Right", -1, 0.5)):
+        u = t / period + phase
+        cycle, p = np.floor(u), u - np.floor(u)
+        swing = np.clip((p - 0.6) / 0.4, 0, 1)
+        ease = swing * swing * (3 - 2 * swing)
+        foot_s = stride * (cycle + ease - phase + 0.3)  # ±0.3 strides about the pelvis during stance
+        lift = 0.12 * np.sin(np.pi * swing)
+        foot = np.stack([np.full_like(t, 0.1 * sign), lift, foot_s], axis=1)
+        ankle = foot + np.array([0, 0.08, -0.12])
+        hip = body[f"Hip{side}"]
+        knee = two_bone_knee(hip, ankle)
+        body[f"Foot{side}"], body[f"Ankle{side}"], body[f"Knee{side}"] = foot, ankle, knee
+        arm = -0.25 * np.sin(2 * np.pi * (u - 0.25))
+        shoulder = body[f"Shoulder{side}"]
+        body[f"Elbow{side}"] = shoulder + np.stack([0 * t, -0.28 + 0 * t, 0.1 * arm], axis=1)
+        body[f"Wrist{side}"] = body[f"Elbow{side}"] + np.stack([0 * t, -0.25 + 0 * t, 0.2 * arm], axis=1)
+    pos = np.stack([body[n] for n in V2_NAMES], axis=1)
+    if curve_radius is not None:  # bend the straight walk onto a circle to the left
+        along, across = pos[..., 2], pos[..., 0]
+        angle = along / curve_radius
+        r = curve_radius - across
+        pos = np.stack([curve_radius - r * np.cos(angle), pos[..., 1], r * np.sin(angle)], axis=-1)
+    return pos
+
+
+CAMERA = Rotation.from_euler("xyz", [10.0, 75.0, 2.0], degrees=True)  # tilted, walk nearly across the view
+
+
+def to_camera(walker: np.ndarray, jitter: float = 0.003) -> np.ndarray:
+    """Walker frame → the camera space of a sensor 0.8 m above the floor, 7 m from the walk's middle, with
+    Kinect-like jitter (a real sensor never repeats a position exactly)."""
+    middle = np.array([0.0, 0.0, (walker[:, 0, 2].min() + walker[:, 0, 2].max()) / 2])
+    moved = CAMERA.apply((walker - middle).reshape(-1, 3)).reshape(walker.shape)
+    return moved + [0.2, -0.8, 7.0] + np.random.default_rng(11).normal(0, jitter, walker.shape)
+
+
+def write_wide(path: Path, positions: np.ndarray, fps: float = 30.0, tracking: np.ndarray | None = None) -> Path:
+    columns = {"Time_ms": np.arange(len(positions)) * 1000.0 / fps}
+    for j, name in enumerate(V2_NAMES):
+        for a, axis in enumerate("XYZ"):
+            columns[f"{name}_{axis}"] = positions[:, j, a]
+        if tracking is not None:
+            columns[f"{name}_tracked"] = tracking[:, j]
+    pd.DataFrame(columns).to_csv(path, index=False)
+    return path
+
+
+def joint(m: Motion, name: str) -> np.ndarray:
+    return m.positions[:, m.skeleton.index(name)]
+
+
+# ----------------------------------------------------------------------------- real files
+def test_every_real_kinect_file_parses_with_joints_mapped_by_name(shared_data):
+    files = kinect_files(shared_data)
+    assert len(files) >= 60
+    for path in files:
+        segments = read_kinect(path)
+        assert segments, path
+        for m in segments:
+            assert m.format in ("kinect-v1", "kinect-v2"), path
+            assert m.skeleton.has("pelvis", "left_hip", "right_knee", "left_ankle", "right_toe", "head"), path
+            assert m.skeleton.names[0] == m.skeleton.names[m.skeleton.canonical["pelvis"]]
+            assert m.fps > 15 and m.n_frames >= 15
+            assert m.meta["space"] in ("walker", "camera")
+            legs = [m.skeleton.canonical[f"{s}_{p}"] for s in ("left", "right") for p in ("knee", "ankle", "toe")]
+            assert np.isfinite(m.positions[:, legs]).mean() > 0.95, path
+
+
+def test_andersson_has_no_timestamps_and_gets_30hz_with_a_warning(shared_data):
+    path = shared_data / KINECT / "andersson_kinectgait/Person003/2.txt"
+    segments = read_kinect(path, clean=False, walker_frame=False)
+    assert len(segments) == 1
+    m = segments[0]
+    assert m.fps == 30.0 and m.n_frames == 619 and m.format == "kinect-v1"
+    assert any("nominal 30 Hz" in w for w in m.warnings)
+    assert m.skeleton.canonical["pelvis"] == m.skeleton.index("Hip-centro")
+    first = Path(path).read_text().splitlines()[:20]
+    head = next(line for line in first if line.startswith("Head;"))
+    assert np.allclose(joint(m, "Head")[0], [float(v) for v in head.split(";")[1:]])
+
+
+def test_gaitkinect_time_gaps_split_segments(shared_data):
+    path = shared_data / KINECT / "gaitkinect_ranbernstein/miky/alon_multi_left.skl"
+    table = pd.read_csv(path, sep="\t")
+    dt = np.diff(table["timestamp"].to_numpy(float))  # milliseconds
+    frame_ms = np.mean(dt[dt <= 2.5 * np.median(dt)])
+    gaps = int((dt > 2.5 * frame_ms).sum())
+    assert gaps >= 10
+    segments = read_kinect(path, clean=False, walker_frame=False)
+    assert len(segments) == gaps + 1
+    assert sum(m.n_frames for m in segments) >= len(table) - gaps
+    starts = [m.meta["start_s"] for m in segments]
+    assert starts == sorted(starts) and starts[0] == 0.0
+    assert segments[0].fps == pytest.approx(1000.0 / frame_ms, rel=1e-6)
+
+
+def test_tracking_states_are_kept(shared_data):
+    path = shared_data / KINECT / "gaitkinect_ranbernstein/miky/pd_1_a.skl"
+    table = pd.read_csv(path, sep="\t")
+    segments = read_kinect(path, clean=False, walker_frame=False)
+    raw = table["AnkleLeft_tracked"].to_numpy()
+    ours = np.concatenate([m.tracking[:, m.skeleton.index("AnkleLeft")] for m in segments])
+    m = segments[0]
+    assert set(np.unique(ours)) <= {0, 1, 2}
+    assert (ours == 1).mean() == pytest.approx((raw[: len(raw)] == 1).mean(), abs=0.05)
+    assert (m.tracking == 1).any() and (m.tracking == 2).any()
+
+
+def test_shuffled_columns_give_the_same_motion(shared_data, tmp_path):
+    path = shared_data / KINECT / "gaitkinect_ranbernstein/kinect_v2/first_v2.skl"
+    table = pd.read_csv(path, sep="\t")
+    rng = np.random.default_rng(7)
+    shuffled = table[list(rng.permutation(table.columns))]
+    out = tmp_path / "shuffled.tsv"
+    shuffled.to_csv(out, sep="\t", index=False)
+    a, b = read_kinect(path), read_kinect(out)
+    assert len(a) == len(b)
+    for x, y in zip(a, b, strict=True):
+        assert x.skeleton.names == y.skeleton.names
+        assert np.array_equal(x.positions, y.positions, equal_nan=True)
+        assert np.array_equal(x.tracking, y.tracking)
+
+
+def test_ucalgary_grouped_header_shuffled_by_joint(shared_data, tmp_path):
+    path = shared_data / KINECT / "ucalgary_btlabs/sub6/Run1/subject6_Seq_1_Gen_M_GeometricPositions_N.csv"
+    header, *rows = path.read_text().splitlines()
+    cells = [c.strip() for c in header.split(",")]
+    groups = [list(range(i, i + 3)) for i in range(0, 54, 3)]  # "<Joint> X", "Y", "Z" come in threes
+    order = [c for g in np.random.default_rng(3).permutation(len(groups)) for c in groups[g]] + list(range(54, 62))
+    lines = [",".join(cells[c] for c in order)]
+    lines += [",".join(r.split(",")[c] for c in order) for r in rows]
+    out = tmp_path / "shuffled.csv"
+    out.write_text("\n".join(lines))
+    a, b = read_kinect(path, clean=False, walker_frame=False)[0], read_kinect(out, clean=False, walker_frame=False)[0]
+    assert a.skeleton.names == b.skeleton.names and len(a.skeleton.names) == 18
+    assert np.array_equal(a.positions, b.positions)
+    assert "ShoulDX" in a.meta["ignored_columns"]
+
+
+# ----------------------------------------------------------------------------- walker frame
+def test_ucalgary_toward_camera_walks_in_the_walker_frame(shared_data):
+    checked = 0
+    for path in sorted((shared_data / KINECT / "ucalgary_btlabs").glob("*/Run[12]/*_N.csv")):
+        m = read_kinect(path)[0]
+        if {"body_switch", "unreliable_floor"} & set(m.meta["flags"]) or m.n_frames < 60:
+            continue
+        feet = m.positions[:, [m.skeleton.canonical["left_toe"], m.skeleton.canonical["right_toe"]], 1]
+        stance = np.nanmin(feet, axis=1)
+        assert abs(np.nanmedian(stance)) < 0.02, path
+        pelvis = m.pelvis_trajectory()
+        assert 0.6 < np.median(pelvis[:, 1]) < 1.2, path  # SpineBase above Kinect's foot joint
+        assert pelvis[-1, 2] - pelvis[0, 2] > 1.5, path  # progress along +Z ...
+        assert abs(pelvis[-1, 0] - pelvis[0, 0]) < 0.3, path  # ... not sideways
+        assert np.linalg.norm(pelvis[0, [0, 2]]) < 1e-9
+        hips = joint(m, "Hip Left")[:, 0] - joint(m, "Hip Right")[:, 0]
+        assert np.median(hips) > 0.05, path  # +X is the walker's left: no mirroring
+        sensor = np.array(m.meta["sensor_position"])
+        assert 0.5 < sensor[1] < 1.5 and sensor[2] > 3.5, path  # the camera stands ahead, 0.5-1.5 m high
+        checked += 1
+    assert checked >= 18
+
+
+def test_synthetic_walk_in_a_tilted_rotated_camera_is_recovered(tmp_path):
+    truth = synthetic_walk()
+    camera = to_camera(truth, jitter=0.004)
+    m = read_kinect(write_wide(tmp_path / "walk.csv", camera))[0]
+    assert m.format == "kinect-v2" and m.meta["space"] == "walker"
+    ours = np.stack([joint(m, n) for n in V2_NAMES], axis=1)
+    assert np.abs(ours - truth).max() < 0.05
+    assert np.sqrt(np.mean((ours - truth) ** 2)) < 0.012
+    assert np.allclose(m.meta["floor_normal_camera"], CAMERA.apply([0, 1, 0]), atol=0.02)
+    assert not m.meta["sensor_follows_walker"]
+
+
+def test_curved_walk_heading_follows_the_path(tmp_path):
+    truth = synthetic_walk(curve_radius=3.0)
+    m = read_kinect(write_wide(tmp_path / "curve.csv", to_camera(truth)))[0]
+    heading = np.unwrap(m.meta["heading"])
+    turned = heading[-15:].mean() - heading[:15].mean()
+    walked = 1.2 * 4.0
+    assert turned == pytest.approx(walked / 3.0, abs=0.35)  # radians turned = arc length / radius
+    assert abs(heading[:45].mean()) < 0.1  # +Z is the mean walking direction over the first 1.5 s
+    assert abs(np.nanmedian(np.nanmin(m.positions[:, [14, 18], 1], axis=1))) < 0.02
+
+
+def test_sensor_that_follows_the_walker_is_detected_and_translation_rebuilt(tmp_path):
+    truth = synthetic_walk()
+    pelvis = truth[:, 0]
+    followed = truth - pelvis[:, None, :] * np.array([0, 0, 1.0])  # the view keeps the pelvis centred
+    camera = to_camera(followed)
+    m = read_kinect(write_wide(tmp_path / "follow.csv", camera))[0]
+    assert m.meta["sensor_follows_walker"]
+    assert any("followed the walker" in w for w in m.warnings)
+    path = m.pelvis_trajectory()
+    assert path[-1, 2] - path[0, 2] == pytest.approx(pelvis[-1, 2] - pelvis[0, 2], rel=0.2)
+    assert abs(path[-1, 0] - path[0, 0]) < 0.3
+
+
+def test_andersson_turntable_walk_in_the_walker_frame(shared_data):
+    m = read_kinect(shared_data / KINECT / "andersson_kinectgait/Person003/2.txt")[0]
+    assert m.meta["sensor_follows_walker"]
+    feet = m.positions[:, [m.skeleton.canonical["left_toe"], m.skeleton.canonical["right_toe"]], 1]
+    assert abs(np.nanmedian(np.nanmin(feet, axis=1))) < 0.02
+    assert 0.8 < np.median(m.pelvis_trajectory()[:, 1]) < 1.2
+    assert len(m.meta["heading"]) == m.n_frames
+
+
+# ----------------------------------------------------------------------------- pathologies
+@pytest.mark.parametrize("name, reason", [
+    ("sub11/Run1/subject11_Seq_1_Gen_F_GeometricPositions_N.csv", "pelvis jumped"),
+    ("sub3/Run2/subject3_Seq_2_Gen_F_GeometricPositions_N.csv", "pelvis jumped"),
+])
+def test_real_ucalgary_body_switch_is_flagged_and_cut(shared_data, name, reason):
+    path = shared_data / KINECT / "ucalgary_btlabs" / name
+    raw = read_kinect(path, clean=False, walker_frame=False)[0]
+    pelvis = raw.pelvis_trajectory()
+    jump = int(np.argmax(np.linalg.norm(np.diff(pelvis, axis=0), axis=1))) + 1
+    segments = read_kinect(path)
+    assert len(segments) == 1
+    m = segments[0]
+    assert "body_switch" in m.meta["flags"]
+    assert any(reason in w for w in m.warnings)
+    start, stop = m.meta["start_s"] * 30, m.meta["start_s"] * 30 + m.n_frames
+    assert stop <= jump or start >= jump  # the kept stretch does not cross the switch
+    assert np.linalg.norm(np.diff(m.pelvis_trajectory(), axis=0), axis=1).max() < 0.2
+
+
+def test_real_ucalgary_legs_leaving_the_view_near_the_camera_are_cut(shared_data):
+    path = shared_data / KINECT / "ucalgary_btlabs/sub12/Run1/subject12_Seq_1_Gen_F_GeometricPositions_N.csv"
+    m = read_kinect(path)[0]
+    assert "legs_out_of_view" in m.meta["flags"]
+    assert m.n_frames < 100
+    assert any("legs out of view" in w and "cut" in w for w in m.warnings)
+
+
+def test_synthetic_bystander_switch_is_flagged_and_cut(tmp_path):
+    truth = synthetic_walk()
+    bystander = truth * 1.15 + np.array([1.8, 0, 0.5])
+    mixed = truth.copy()
+    mixed[100:] = bystander[100:]
+    m_list = read_kinect(write_wide(tmp_path / "switch.csv", to_camera(mixed)))
+    assert len(m_list) == 1
+    m = m_list[0]
+    assert "body_switch" in m.meta["flags"] and m.n_frames == 100
+    assert any("another body" in w for w in m.warnings)
+
+
+def test_synthetic_leg_dropout_is_flagged_and_trimmed(tmp_path):
+    truth = synthetic_walk()
+    camera = to_camera(truth)
+    legs = [V2_NAMES.index(n) for n in ("AnkleLeft", "FootLeft", "AnkleRight", "FootRight")]
+    camera[110:, legs] = camera[110, legs]  # feet frozen as the sensor loses them
+    tracking = np.full(camera.shape[:2], 2)
+    tracking[110:, legs] = 1
+    m = read_kinect(write_wide(tmp_path / "dropout.csv", camera, tracking=tracking))[0]
+    assert "legs_out_of_view" in m.meta["flags"]
+    assert m.n_frames <= 111
+    assert np.isfinite(m.positions).all()
+
+
+def test_all_zero_joints_are_reported_and_not_tracked(tmp_path):
+    camera = to_camera(synthetic_walk(duration=3.0))
+    camera[40:43, V2_NAMES.index("WristLeft")] = 0.0
+    m = read_kinect(write_wide(tmp_path / "zeros.csv", camera), walker_frame=False)[0]
+    assert "zero_joints" in m.meta["flags"]
+    assert any("all-zero" in w and "WristLeft (3)" in w for w in m.warnings)
+    wrist = m.skeleton.index("WristLeft")
+    assert np.isfinite(m.positions[40:43, wrist]).all()  # a 0.1 s gap: interpolated ...
+    assert (m.tracking[40:43, wrist] == 1).all()  # ... and marked inferred
+
+
+# ----------------------------------------------------------------------------- layouts and errors
+def test_json_form_round_trip(tmp_path):
+    truth = synthetic_walk(duration=3.0) + np.random.default_rng(5).normal(0, 0.002, (90, 19, 3))
+    frames = [{"t": i / 30.0, "joints": {n: [*truth[i, j].tolist(), 2] for j, n in enumerate(V2_NAMES)}}
+              for i in range(len(truth))]
+    doc = {"sensor": "kinect-v2", "fps": 30, "space": "world", "frames": frames}
+    path = tmp_path / "walk.json"
+    path.write_text(json.dumps(doc))
+    m = read_kinect(path)[0]
+    assert sniff_kinect(path.read_text())
+    assert m.format == "kinect-v2" and m.meta["layout"] == "json"
+    assert np.allclose(joint(m, "FootLeft"), truth[:, V2_NAMES.index("FootLeft")])
+
+
+@pytest.mark.parametrize("unit, scale", [("s", 1.0), ("ms", 1e3), ("ticks", 1e7)])
+def test_time_units_are_told_from_magnitudes(tmp_path, unit, scale):
+    camera = to_camera(synthetic_walk(duration=2.0))
+    path = write_wide(tmp_path / "t.csv", camera)
+    table = pd.read_csv(path)
+    table = table.rename(columns={"Time_ms": "timestamp"})
+    table["timestamp"] = np.arange(len(table)) / 30.0 * scale + 12345.0 * scale
+    table.to_csv(path, index=False)
+    m = read_kinect(path, walker_frame=False)[0]
+    assert m.fps == pytest.approx(30.0)
+    assert m.meta["time_unit"] == unit
+
+
+def test_irregular_timestamps_are_resampled(tmp_path):
+    camera = to_camera(synthetic_walk(duration=3.0))
+    path = write_wide(tmp_path / "t.csv", camera)
+    table = pd.read_csv(path)
+    jitter = np.random.default_rng(0).uniform(-12, 12, len(table))
+    jitter[0] = 0
+    table["Time_ms"] = table["Time_ms"] + jitter
+    table.to_csv(path, index=False)
+    m = read_kinect(path, walker_frame=False)[0]
+    assert any("resampled" in w for w in m.warnings)
+    assert m.fps == pytest.approx(30.0, rel=0.02)
+
+
+def test_sniffing(shared_data):
+    for path in kinect_files(shared_data)[::7]:
+        assert sniff_kinect(path.read_text(errors="replace")), path
+    assert not sniff_kinect("HIERARCHY\nROOT Hips\n{\n")
+    assert not sniff_kinect(":FULLY-SPECIFIED\n:DEGREES\n1\nroot 0 0 0 0 0 0\n")
+
+
+HEADER = "Time_ms,SpineBase_X,SpineBase_Y,SpineBase_Z,HipLeft_X,HipLeft_Y,HipLeft_Z"
+
+
+@pytest.mark.parametrize("text, match", [
+    ("", "empty"),
+    ("Time_ms,Foo,Bar\n0,1,2\n", r"no joint columns.*:1:|:1: no joint columns"),
+    (f"{HEADER}\n0,1,2,3,1,2,3\n33,1,2,abc,1,2,3\n", r":3: column 'SpineBase_Z': 'abc'"),
+    (f"{HEADER}\n0,1,2,3,1,2,3\n33,1,2,3,1\n", r":3: row has 5 cells"),
+    ("0,1,2,3,1,2,3\n33,1,2,3,1,2,3\n", r":1: no header row"),
+    (f"{HEADER}\n", r"header but no frames"),
+    ("Head;1;2;3\nNeck;1;2\n", r":2: expected Joint;x;y;z"),
+    ("Head;1;2;3\nNeck;1;2;x\n", r":2: joint 'Neck': 'x'"),
+    ('{"frames": [{"joints": {"Head": [1, 2]}}]}', r"frames\[0\]\.joints\.Head"),
+    ('{"frames": [', "invalid JSON"),
+    (f"{HEADER}\n33,1,2,3,1,2,3\n0,1,2,3,1,2,3\n", r":3: time column 'Time_ms' goes backwards"),
+])
+def test_malformed_tables_name_file_and_line(tmp_path, text, match):
+    path = tmp_path / "bad.csv"
+    path.write_text(text)
+    with pytest.raises(MotionFormatError, match=match) as err:
+        read_kinect(path)
+    assert str(path) in str(err.value)
+
+
+def test_binary_junk_is_a_format_error(tmp_path):
+    path = tmp_path / "junk.csv"
+    path.write_bytes(bytes(range(256)) * 4)
+    with pytest.raises(MotionFormatError, match="binary"):
+        read_kinect(path)
+
+
+FRAGMENTS = st.sampled_from(["SpineBase", "HipLeft", "KneeLeft", "_X", "_Y", "_Z", " X", "_tracked", "timestamp",
+                             "Head", ";", ",", "\t", "\n", "\r\n", "0", "1", "2", "-0.5", "1e3", "nan", "inf",
+                             "abc", "{", "}", '"frames"', ":", "[", "]", " ", "Foot-Left", "2.5"])
+
+
+@settings(max_examples=200, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(st.lists(FRAGMENTS, max_size=60).map("".join))
+def test_fuzz_readers_raise_only_format_errors(text):
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", RuntimeWarning)
+        try:
+            segments = parse_kinect(text, "fuzz.csv")
+        except MotionFormatError as err:
+            assert "fuzz.csv" in str(err)
+            return
+    assert all(isinstance(m, Motion) for m in segments)
+
+
+@settings(max_examples=60, deadline=None)
+@given(st.integers(3, 40), st.integers(0, 2**32 - 1))
+def test_fuzz_numeric_tables_parse_or_fail_cleanly(frames, seed):
+    rng = np.random.default_rng(seed)
+    values = rng.normal(0, 1, (frames, 6))
+    values[rng.random(values.shape) < 0.1] = 0.0
+    text = HEADER + "\n" + "\n".join(",".join([str(i * 33)] + [f"{v:.4f}" for v in row])
+                                     for i, row in enumerate(values))
+    try:
+        segments = parse_kinect(text, "num.csv")
+    except MotionFormatError:
+        return
+    for m in segments:
+        assert m.tracking is not None and m.tracking.shape == (m.n_frames, 2)
+        assert ((m.tracking == NOT_TRACKED) | np.isfinite(m.positions).all(axis=2)).all()
