@@ -17,22 +17,23 @@ CANONICAL_JOINTS: tuple[str, ...] = (
 )
 
 # Names whose meaning is the same on both sides; written with {S} = Left/Right, {s} = l/r, {X} = L/R.
+# Bandai-Namco writes UpperLeg_L … Toes_L and Shoulder_L (its clavicle) … Hand_L.
 _SIDED_ALIASES: dict[str, tuple[str, ...]] = {
     "hip": ("{S}UpLeg", "{S}Hip", "{S}Thigh", "{s}femur", "Hip{S}", "{S}UpperLeg", "{S}_Hip", "{X}Thigh",
-            "{S}Femur", "Thigh{S}", "UpperLeg{S}", "{s}_hip", "{X}_Thigh", "{S}LegUpper"),
+            "{S}Femur", "Thigh{S}", "UpperLeg{S}", "{s}_hip", "{X}_Thigh", "{S}LegUpper", "UpperLeg_{X}"),
     "knee": ("{S}Leg", "{S}Knee", "{s}tibia", "Knee{S}", "{S}Shin", "{S}LowerLeg", "{S}Calf", "{X}Calf",
-             "{s}_knee", "Shin{S}", "{S}LegLower"),
-    "ankle": ("{S}Foot", "{S}Ankle", "{s}foot", "Ankle{S}", "{s}_ankle", "{X}Foot"),
+             "{s}_knee", "Shin{S}", "{S}LegLower", "LowerLeg_{X}"),
+    "ankle": ("{S}Foot", "{S}Ankle", "{s}foot", "Ankle{S}", "{s}_ankle", "{X}Foot", "Foot_{X}"),
     "toe": ("{S}ToeBase", "{S}Toe", "{s}toes", "Foot{S}", "{S}Toes", "{S}Toe_End", "{s}_toe", "{S}Ball",
-            "{X}Toe0", "{S}ToeBase_End"),
+            "{X}Toe0", "{S}ToeBase_End", "Toes_{X}"),
     "clavicle": ("{S}Shoulder_Clavicle", "{S}Clavicle", "{S}Collar", "{s}clavicle", "ShoulderClavicle{S}",
-                 "{X}Clavicle", "{s}_collar", "{s}_clavicle"),
+                 "{X}Clavicle", "{s}_collar", "{s}_clavicle", "Shoulder_{X}"),
     "shoulder": ("{S}Arm", "{S}UpperArm", "{s}humerus", "Shoulder{S}", "{S}ArmUpper", "{X}UpperArm",
-                 "{s}_shoulder", "UpperArm{S}", "Should{X}"),
+                 "{s}_shoulder", "UpperArm{S}", "Should{X}", "UpperArm_{X}"),
     "elbow": ("{S}ForeArm", "{S}Elbow", "{s}radius", "Elbow{S}", "{S}LowerArm", "{S}ArmLower", "{X}Forearm",
-              "{s}_elbow", "ForeArm{S}", "LowerArm{S}"),
+              "{s}_elbow", "ForeArm{S}", "LowerArm{S}", "LowerArm_{X}"),
     "wrist": ("{s}wrist", "Wrist{S}", "{S}Wrist", "{s}_wrist"),
-    "hand": ("{S}Hand", "{s}hand", "Hand{S}", "{S}Palm", "{s}_hand"),
+    "hand": ("{S}Hand", "{s}hand", "Hand{S}", "{S}Palm", "{s}_hand", "Hand_{X}"),
 }
 
 _CENTRAL_ALIASES: dict[str, tuple[str, ...]] = {
@@ -54,6 +55,8 @@ _PRIORITY: dict[str, tuple[str, ...]] = {
     "head": ("head", "upperneck", "headjnt"),
     "pelvis": ("hips", "pelvis", "hip", "hipcenter", "spinebase", "hipcentro", "root", "hipsjnt", "roothips",
                "jointhips"),
+    # MotionBuilder/Mixamo files have both LeftShoulder (the clavicle) and LeftArm (the humerus)
+    **{f"{side}_shoulder": (f"{side}arm", f"{side}upperarm") for side in ("left", "right")},
 }
 
 
