@@ -36,11 +36,10 @@ def gait_cycle_span(motion: Motion, n_cycles: int) -> slice:
     from motion.cycles import cycles  # the motion core's event detector
 
     found = cycles(motion)
-    if len(found) < n_cycles:
-        raise NotEnoughDataError(f"{motion.source or 'motion'}: {n_cycles} gait cycles requested, "
-                                 f"{len(found)} detected")
-    first = min(found, key=lambda c: c.start_index)
-    ordered = sorted((c for c in found if c.foot == first.foot), key=lambda c: c.start_index)
+    by_foot: dict[str, list] = {}
+    for cycle in sorted(found, key=lambda c: c.start_index):
+        by_foot.setdefault(cycle.foot, []).append(cycle)
+    ordered = max(by_foot.values(), key=lambda cs: (len(cs), -cs[0].start_index))
     if len(ordered) < n_cycles:
         raise NotEnoughDataError(f"{motion.source or 'motion'}: {n_cycles} gait cycles of one foot requested, "
                                  f"{len(ordered)} detected")

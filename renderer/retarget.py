@@ -31,6 +31,7 @@ BONE_CHILD: dict[str, tuple[str, ...]] = {
         ("hip", "knee", ()), ("knee", "ankle", ()), ("ankle", "toe", ()), ("clavicle", "shoulder", ()),
         ("shoulder", "elbow", ()), ("elbow", "wrist", (f"{s}_hand",)), ("wrist", "hand", ()))},
 }
+MIN_BONE = 1e-3  # m: shorter "bones" (coincident joints, as root and lowerback in CMU files) give no direction
 STANCE_SPEED = 0.5  # m/s: a foot point slower than this carries the body
 
 
@@ -45,35 +46,54 @@ def _unit(v: np.ndarray) -> np.ndarray:
 def _frames(primary: np.ndarray, secondary: np.ndarray) -> np.ndarray:
     """Orthonormal frames (..., 3, 3) with columns [primary, secondary ⟂ primary, their cross]."""
     e1 = _unit(primary)
-    e2 = _unit(secondary - np.sum(secondary * e1, axis=-1, keepdims=True) * e1)
+    e2 = secondary - np.sum(secondary * e1, axis=-1, keepdims=True) * e1
+    degenerate = np.linalg.norm(e2, axis=-1) < 1e-6  # secondary along the bone: any perpendicular will do
+    if degenerate.any():
+        other = np.where(np.abs(e1[..., 1:2]) < 0.9, [0.0, 1.0, 0.0], [1.0, 0.0, 0.0])
+        e2 = np.where(degenerate[..., None], other - np.sum(other * e1, axis=-1, keepdims=True) * e1, e2)
+    e2 = _unit(e2)
     return np.stack([e1, e2, np.cross(e1, e2)], axis=-1)
 
 
-def body_axes(positions: np.ndarray, skeleton: Skeleton) -> tuple[np.ndarray, np.ndarray]:
-    """(lateral, forward) unit axes (..., 3) of a body from joint positions (..., J, 3): lateral from
-    the right hip to the left hip, up from the pelvis to the highest torso joint, forward = lateral × up."""
+def body_axes(positions: np.ndarray, skeleton: Skeleton) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(hip lateral, shoulder lateral, upper-body forward) unit axes (..., 3) from joint positions
+    (..., J, 3): laterals point from the right joint to the left one (the shoulder one falls back to the
+    hips), up runs from the pelvis to the highest torso joint, forward = shoulder lateral × up."""
     c = skeleton.canonical
-    lateral = _unit(positions[..., c["left_hip"], :] - positions[..., c["right_hip"], :])
+    hips = _unit(positions[..., c["left_hip"], :] - positions[..., c["right_hip"], :])
+    pair = next(((c[f"left_{p}"], c[f"right_{p}"]) for p in ("shoulder", "clavicle")
+                 if f"left_{p}" in c and f"right_{p}" in c), None)
+    shoulders = hips if pair is None else positions[..., pair[0], :] - positions[..., pair[1], :]
+    if pair is not None and np.linalg.norm(shoulders, axis=-1).min() < MIN_BONE:
+        shoulders = hips  # coincident shoulder joints give no direction
+    shoulders = _unit(shoulders)
     top = next((c[n] for n in ("neck", "head", "chest", "spine") if n in c), None)
     if top is None:
-        up = np.broadcast_to([0.0, 1.0, 0.0], lateral.shape)
+        up = np.broadcast_to([0.0, 1.0, 0.0], hips.shape)
     else:
         up = positions[..., top, :] - positions[..., c["pelvis"], :]
-    forward = _unit(np.cross(lateral, up))
-    return lateral, forward
+    return hips, shoulders, _unit(np.cross(shoulders, up))
+
+
+UPPER_BODY = ("chest", "neck", "head")
 
 
 def joint_frames(positions: np.ndarray, skeleton: Skeleton, joints: list[str]) -> dict[str, np.ndarray]:
-    """Body frame (..., 3, 3) of each canonical joint that has a bone child (see module docstring)."""
+    """Body frame (..., 3, 3) of each canonical joint that has a bone child: primary axis along the bone,
+    secondary the hip lateral axis (pelvis, spine, legs), the shoulder lateral axis (chest, neck, head) or
+    the upper-body forward axis (arms, which lie in the frontal plane in both T- and A-poses)."""
     c = skeleton.canonical
-    lateral, forward = body_axes(positions, skeleton)
+    hips, shoulders, forward = body_axes(positions, skeleton)
     out = {}
     for name in joints:
-        child = next((k for k in BONE_CHILD.get(name, ()) if k in c), None)
-        if child is None:
+        bones = (positions[..., c[k], :] - positions[..., c[name], :] for k in BONE_CHILD.get(name, ()) if k in c)
+        bone = next((b for b in bones if np.linalg.norm(b, axis=-1).min() > MIN_BONE), None)
+        if bone is None:
             continue
-        bone = positions[..., c[child], :] - positions[..., c[name], :]
-        secondary = forward if name.split("_", 1)[-1] in ARM_PARTS else lateral
+        if name.split("_", 1)[-1] in ARM_PARTS:
+            secondary = forward
+        else:
+            secondary = shoulders if name in UPPER_BODY else hips
         out[name] = _frames(bone, secondary)
     return out
 

@@ -75,7 +75,13 @@ def camera_path(motions: list[Motion], fps: float) -> tuple[np.ndarray, np.ndarr
     """Smoothed horizontal centre path (F, 3) of the walkers' pelvises (σ = 0.5 s, so sway and bob do not
     shake the camera) and the overall walking direction (unit, horizontal)."""
     paths = np.mean([m.pelvis_trajectory() for m in motions], axis=0)
-    centre = gaussian_filter1d(paths, sigma=max(fps * 0.5, 1.0), axis=0, mode="nearest")
+    # a straight line at constant speed, plus the slow part of what departs from it: no lag at the clip's
+    # ends (where plain smoothing would hold the camera back) and speed changes are still followed
+    t = np.arange(len(paths), dtype=np.float64)
+    design = np.stack([np.ones_like(t), t], axis=1)
+    coef, *_ = np.linalg.lstsq(design, paths, rcond=None)
+    trend = design @ coef
+    centre = trend + gaussian_filter1d(paths - trend, sigma=max(fps * 0.5, 1.0), axis=0, mode="nearest")
     centre[:, 1] = 0.0
     direction = np.mean([m.walking_direction() for m in motions], axis=0)
     norm = np.linalg.norm(direction)
