@@ -4,7 +4,8 @@ Bone lengths are measured between canonical joints (e.g. knee → ankle) as the 
 frames where both are tracked, which is robust to a sensor's jitter and dropouts. Each segment of the
 target skeleton between two canonical joints is scaled to the measured length (the joints in between,
 such as CMU's ``LHipJoint``, scale with it); joints outside any measured segment (fingers, end sites, a
-segment the sensor does not see) scale by the median of the measured ratios. Ratios are clipped to
+segment the sensor does not see) scale by the median of the measured ratios. Left and right are made
+equal (their mean). Ratios are clipped to
 ``RATIO_LIMITS`` so that one bad joint cannot deform the body.
 """
 
@@ -55,6 +56,16 @@ def measure_segments(capture: Motion, pairs: list[tuple[str, str]]) -> dict[tupl
     return lengths
 
 
+def symmetric(lengths: dict[str, float]) -> dict[str, float]:
+    """Left and right segment lengths replaced by their mean: a sensor's noise differs per side, a body's
+    bones hardly do, and unequal legs could not both reach the floor."""
+    out = dict(lengths)
+    for name, length in lengths.items():
+        if name.startswith("left_") and f"right_{name[5:]}" in lengths:
+            out[name] = out[f"right_{name[5:]}"] = (length + lengths[f"right_{name[5:]}"]) / 2
+    return out
+
+
 def fit_to_capture(skeleton: Skeleton, capture: Motion) -> tuple[Skeleton, dict]:
     """``skeleton`` with its offsets rescaled to the capture's bone lengths, and a summary (measured
     segments, ratios, the leg-length ratio used to scale the root path)."""
@@ -64,7 +75,7 @@ def fit_to_capture(skeleton: Skeleton, capture: Motion) -> tuple[Skeleton, dict]
         raise GaitwebError(f"{capture.source or 'capture'}: no bone length can be measured "
                            "(no pair of canonical joints shared with the synthesis skeleton)")
     ratio = np.full(skeleton.n_joints, np.nan)
-    by_child = {b: length for (_, b), length in measured.items()}
+    by_child = symmetric({b: length for (_, b), length in measured.items()})
     for j, name in enumerate(skeleton.canonical_of):
         if name not in by_child:
             continue

@@ -1,0 +1,212 @@
+"""Leave-one-subject-out evaluation of synthesis (the paper's claim of section 6.3, checked numerically).
+
+For each held-out subject: the database and the pair classifier are built from the *other* subjects only;
+a noisy capture of the subject's walk (the Kinect-like noise model of ``motion.walker.kinect_capture``
+applied to the clean recording, since no subject of the clean recordings also has a real Kinect take)
+is the query; the synthesized gait succeeds when its descriptor is nearer the subject's clean gait than the
+median database gait is (standardized descriptor distance, the database's scale).
+
+Pair labels for the classifier: real recordings carry no perceptual answers, so the proxy is "same subject
+→ similar, the nearest quarter of other-subject pairs by descriptor → similar, the farthest half →
+dissimilar"; for walker populations the labels come from the walkers' hidden style parameters (the
+perceptual embedding of ``analysis.simulate``: the nearest quarter of pairs similar, the farthest half
+dissimilar), so the classifier must learn the link from descriptors to style, as with real answers.
+"""
+
+from __future__ import annotations
+
+import re
+import warnings
+from collections.abc import Callable, Sequence
+from dataclasses import asdict, dataclass
+from pathlib import Path
+
+import numpy as np
+from scipy.spatial.distance import pdist, squareform
+from sklearn.exceptions import ConvergenceWarning
+
+from analysis.classifier import DISSIMILAR, SIMILAR, PairClassifier, stack_pairs
+from analysis.models import FeatureSettings, TrainedModel
+from analysis.simulate import perceptual_parameters
+from motion import Motion
+from motion.errors import GaitwebError
+from motion.io import load
+from motion.walker import WalkerParams, generate_walker
+
+from .database import GaitDatabase, descriptor_distances, make_entry, reference_skeleton
+from .feet import foot_skate
+from .pipeline import output_descriptor, synthesize
+
+SIMILAR_QUANTILE = 0.25
+DISSIMILAR_QUANTILE = 0.5
+
+
+def pair_labels(distance: np.ndarray, same_subject: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(index pairs (P, 2), labels (P,)) from a gait distance matrix: same subject or nearest quarter
+    similar, farthest half dissimilar, the ambiguous middle left out."""
+    i, j = np.triu_indices(len(distance), k=1)
+    d = distance[i, j]
+    near, far = np.quantile(d, [SIMILAR_QUANTILE, DISSIMILAR_QUANTILE])
+    labels = np.where(same_subject[i, j] | (d <= near), SIMILAR, np.where(d >= far, DISSIMILAR, 0))
+    keep = labels != 0
+    return np.column_stack([i, j])[keep], labels[keep]
+
+
+def train_pair_model(descriptors: np.ndarray, distance: np.ndarray, subjects: Sequence[str], *,
+                     seed: int = 0) -> TrainedModel:
+    """A pair classifier (the analysis wing's, as ``gaitweb train`` builds it) fitted on proxy labels."""
+    subjects = np.asarray(subjects)
+    pairs, labels = pair_labels(distance, subjects[:, None] == subjects[None, :])
+    if len(set(labels.tolist())) < 2:
+        raise GaitwebError("proxy labels hold a single class; give more gaits")
+    both = np.vstack([pairs, pairs[:, ::-1]])
+    settings = FeatureSettings()
+    classifier = settings.classifier(random_state=seed)
+    assert isinstance(classifier, PairClassifier)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", ConvergenceWarning)  # a proxy fit; its quality shows in the results
+        classifier.fit(stack_pairs(descriptors, both), np.concatenate([labels, labels]))
+    return TrainedModel(classifier, settings, [str(s) for s in subjects], np.asarray(descriptors),
+                        {"labels": "proxy (synthesis.evaluate)", "pairs": int(len(labels))})
+
+
+@dataclass(frozen=True)
+class Case:
+    """One held-out subject's result (distances standardized by the training database)."""
+
+    subject: str
+    walk: str
+    mode: str
+    n_similar: int
+    output_to_clean: float
+    query_to_clean: float
+    nearest_to_clean: float
+    median_to_clean: float
+    foot_skate_cm: float
+    latency_ms: float
+
+    @property
+    def success(self) -> bool:
+        return self.output_to_clean < self.median_to_clean
+
+
+def noisy_capture(motion: Motion, seed: int) -> Motion:
+    """The Kinect-like capture of a clean walk (motion core's noise model)."""
+    from motion.walker import kinect_capture
+
+    return kinect_capture(motion, seed=seed)
+
+
+def leave_one_subject_out(walks: Sequence[tuple[str, Motion]], *, distance_fn: Callable | None = None,
+                          capture: Callable[[Motion, int], Motion] = noisy_capture, seed: int = 0,
+                          n_cycles: int = 3, limit: int | None = None) -> list[Case]:
+    """Run the evaluation over (subject, clean walk) pairs; each subject's first walk is queried.
+
+    ``distance_fn(database) -> (N, N)`` gives the label distances (default: descriptor distances)."""
+    subjects = [s for s, _ in walks]
+    full = GaitDatabase.from_motions([m for _, m in walks], ids=[f"{s}:{m.source}" for s, m in walks],
+                                     extra=[{"subject": s} for s in subjects])
+    distance = distance_fn(full) if distance_fn else squareform(
+        pdist(full.descriptors, lambda a, b: descriptor_distances(a, b[None], full.scale)[0]))
+    cases = []
+    held_out = list(dict.fromkeys(subjects))[:limit]
+    for k, subject in enumerate(held_out):
+        mask = np.array([s != subject for s in subjects])
+        if mask.sum() < 3:
+            continue
+        query_index = subjects.index(subject)
+        database = full.subset(mask)
+        model = train_pair_model(database.descriptors, distance[np.ix_(mask, mask)],
+                                 [s for s, m in zip(subjects, mask, strict=True) if m], seed=seed)
+        clean = full.descriptors[query_index]
+        noisy = capture(walks[query_index][1], seed + k)
+        motion, report = synthesize(noisy, database, model, n_cycles=n_cycles, quality=False)
+        x_out = output_descriptor(motion)
+        d_db = database.distances(clean)
+        scale = database.scale
+        cases.append(Case(subject, str(walks[query_index][1].source), report["mode"], report["database"]["similar"],
+                          float(descriptor_distances(clean, x_out[None], scale)[0]),
+                          float(descriptor_distances(clean, np.asarray(report["query"]["descriptor"])[None], scale)[0]),
+                          float(d_db.min()), float(np.median(d_db)), 100 * foot_skate(motion)["max_m"],
+                          1000 * report["timings_s"]["total"]))
+    return cases
+
+
+def summary(cases: Sequence[Case]) -> dict:
+    """Success count and share, and the median distances."""
+    if not cases:
+        return {"cases": 0}
+    wins = sum(c.success for c in cases)
+    return {"cases": len(cases), "successes": wins, "share": wins / len(cases),
+            "median_output_to_clean": float(np.median([c.output_to_clean for c in cases])),
+            "median_median_to_clean": float(np.median([c.median_to_clean for c in cases])),
+            "median_nearest_to_clean": float(np.median([c.nearest_to_clean for c in cases])),
+            "max_foot_skate_cm": float(max(c.foot_skate_cm for c in cases))}
+
+
+def format_table(cases: Sequence[Case], title: str) -> str:
+    """A plain-text table of the cases and the summary line."""
+    lines = [title, f"{'subject':<28}{'mode':<18}{'sim':>4}{'out':>7}{'query':>7}{'nearest':>8}{'median':>8}"
+                    f"{'skate cm':>9}{'ms':>7}  ok"]
+    for c in cases:
+        lines.append(f"{c.subject[:27]:<28}{c.mode:<18}{c.n_similar:>4}{c.output_to_clean:>7.2f}{c.query_to_clean:>7.2f}"
+                     f"{c.nearest_to_clean:>8.2f}{c.median_to_clean:>8.2f}{c.foot_skate_cm:>9.2f}{c.latency_ms:>7.0f}"
+                     f"  {'yes' if c.success else 'no'}")
+    s = summary(cases)
+    if s["cases"]:
+        lines.append(f"nearer the clean gait than the median database gait: {s['successes']}/{s['cases']} "
+                     f"({100 * s['share']:.0f} %)")
+    return "\n".join(lines)
+
+
+# ------------------------------------------------------------------ data sets
+def walker_walks(n_subjects: int, *, seed: int = 0, duration_s: float = 5.0) -> tuple[list[tuple[str, Motion]], Callable]:
+    """A walker population (one walk per subject) and its perceptual label distance function."""
+    rng = np.random.default_rng(seed)
+    params = [WalkerParams.random(int(s)) for s in rng.integers(0, 2**31, n_subjects)]
+    walks = [(f"walker{k:03d}", generate_walker(p, duration_s=duration_s)) for k, p in enumerate(params)]
+    table = np.vstack([perceptual_parameters(p) for p in params])
+    table = (table - table.mean(axis=0)) / np.where(table.std(axis=0) > 0, table.std(axis=0), 1.0)
+    perceptual = squareform(pdist(table))
+
+    def distance_fn(database: GaitDatabase) -> np.ndarray:
+        return perceptual
+
+    return walks, distance_fn
+
+
+REAL_WALKS = ("mocap/cmu_mb_bvh_01-09/*.bvh", "mocap/cmu_bvh_misc/*.bvh", "mocap/cmu_asfamc/S16/*.amc",
+              "mocap/bandai_namco/*.bvh", "mocap/xia_style/*.bvh")
+
+
+def subject_of(path: Path) -> str:
+    """Who walks in a staged real recording (see ../shared/data/SOURCES.md)."""
+    name = path.name
+    if "cmu" in path.parent.as_posix() or path.parent.name.startswith("S"):
+        m = re.match(r"(?:cmu_)?(\d+)_", name) or re.match(r"S(\d+)", path.parent.name)
+        return f"CMU S{int(m.group(1)):02d}" if m else f"CMU {path.stem}"
+    if "xia" in path.parent.name:
+        return "Xia actor"
+    return f"Bandai {path.stem.split('_walk_')[-1]}"
+
+
+def real_walks(data_dir: str | Path) -> tuple[list[tuple[str, Motion]], dict[str, str]]:
+    """The usable clean walks of the staged real data as (subject, motion), and the skipped files with why.
+    Bandai files do not name their actor (three actors), so each file counts as its own subject."""
+    data_dir = Path(data_dir)
+    walks, skipped = [], {}
+    reference = reference_skeleton()
+    for pattern in REAL_WALKS:
+        for path in sorted(data_dir.glob(pattern)):
+            try:
+                motion = load(path)
+                make_entry(motion, reference)
+            except GaitwebError as err:
+                skipped[str(path.relative_to(data_dir))] = str(err)
+                continue
+            walks.append((subject_of(path), motion))
+    return walks, skipped
+
+
+def as_rows(cases: Sequence[Case]) -> list[dict]:
+    return [asdict(c) | {"success": c.success} for c in cases]
