@@ -40,6 +40,7 @@ HEADING_CUTOFF_HZ = 0.5      # low-pass of the pelvis path for the walking direc
 STANDING_SPEED = 0.2         # m/s; slower cycles count as standing
 MIN_CYCLE_S, MAX_CYCLE_S = 0.6, 2.2
 MAX_TURN_DEG = 45.0          # heading change within one cycle above which it counts as turning
+MAX_IRREGULARITY = 0.3       # a stride this much shorter or longer than the walk's median is suspect
 MAX_GAP_S = 0.2              # longer untracked stretches are gaps (shorter ones are bridged)
 MIN_PROMINENCE_M = 0.05      # least foot excursion that counts as a step
 PROMINENCE_SHARE = 0.25      # … or this share of the walk's typical excursion, whichever is larger
@@ -302,10 +303,12 @@ def _check(signals: _Signals, events: list[GaitEvent], foot: str, a: GaitEvent, 
     if len(strikes) != 1:
         return f"events do not alternate ({len(strikes)} heel strikes of the {foot} foot)"
     if signals.valid[other][lo:hi].all():
-        for kind in (TOE_OFF, HEEL_STRIKE):
-            count = sum(1 for e in inside if e.foot == other and e.kind == kind)
-            if count != 1:
-                return f"events do not alternate ({count} {kind.replace('_', ' ')}s of the {other} foot)"
+        contra = {kind: [e for e in inside if e.foot == other and e.kind == kind] for kind in (TOE_OFF, HEEL_STRIKE)}
+        for kind, found in contra.items():
+            if len(found) != 1:
+                return f"events do not alternate ({len(found)} {kind.replace('_', ' ')}s of the {other} foot)"
+        if not strikes[0].frame < contra[TOE_OFF][0].frame < contra[HEEL_STRIKE][0].frame:
+            return f"events out of order (the {other} toe-off must fall between the two heel strikes)"
     turn = np.degrees(np.ptp(signals.heading[lo:hi]))
     if turn > MAX_TURN_DEG:
         return f"turning ({turn:.0f}° within the cycle)"
@@ -341,8 +344,26 @@ def find_cycles(motion: Motion, *, foot: str | None = None, cutoff_hz: float = E
                 kept.append(GaitCycle(side, a.frame, b.frame, motion.fps, inside))
             else:
                 rejected.append((side, a.frame, b.frame, reason))
+    kept, irregular = _regular(kept)
+    rejected.extend(irregular)
     kept.sort(key=lambda c: c.start_frame)
     return CycleSearch(events=events, cycles=kept, rejected=rejected)
+
+
+def _regular(found: list[GaitCycle]) -> tuple[list[GaitCycle], list[tuple[str, float, float, str]]]:
+    """Cycles whose duration is within ``MAX_IRREGULARITY`` of the walk's median (when there are at least
+    three to judge by), and the others as rejections: one spurious event makes a stride far off."""
+    if len(found) < 3:
+        return found, []
+    median = float(np.median([c.duration_s for c in found]))
+    kept, rejected = [], []
+    for c in found:
+        if abs(c.duration_s / median - 1) <= MAX_IRREGULARITY:
+            kept.append(c)
+        else:
+            rejected.append((c.foot, c.start_frame, c.end_frame,
+                             f"irregular stride ({c.duration_s:.2f} s against a median of {median:.2f} s)"))
+    return kept, rejected
 
 
 def cycles(motion: Motion, *, foot: str | None = None) -> list[GaitCycle]:
