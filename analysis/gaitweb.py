@@ -30,7 +30,7 @@ import pandas as pd
 
 from motion.errors import GaitwebError
 
-from .recode import LabelRule, check_question, check_side, checked_levels, recode_series
+from .recode import QUESTIONS, LabelRule, check_question, check_side, checked_levels, recode_series
 
 REQUIRED_COLUMNS = ("participant", "reference", "question", "response", "own_side")
 NODE_COLUMNS = ("gender", "reference_gender", "motion", "reference_motion")
@@ -390,8 +390,11 @@ def _checked_times(values: pd.Series, where: Sequence[str]) -> pd.Series:
 
 def _motion_union(answers: pd.DataFrame) -> pd.Series:
     """Subject → all its motions (";"-joined), gathered from both roles over every answer."""
-    pieces = pd.concat([answers[["participant", "motion"]].set_axis(["subject", "motion"], axis=1),
-                        answers[["reference", "reference_motion"]].set_axis(["subject", "motion"], axis=1)])
+    roles = [answers[[role, column]].set_axis(["subject", "motion"], axis=1)
+             for role, column in (("participant", "motion"), ("reference", "reference_motion")) if column in answers]
+    if not roles:
+        return pd.Series(dtype=object)
+    pieces = pd.concat(roles)
     pieces = pieces[pieces["motion"].map(lambda v: not _blank(v))]
     return pieces.groupby("subject")["motion"].agg(
         lambda values: ";".join(sorted({m for value in values for m in str(value).split(";")})))
@@ -399,49 +402,52 @@ def _motion_union(answers: pd.DataFrame) -> pd.Series:
 
 def _add_nodes(graph: nx.MultiDiGraph, table: pd.DataFrame, where: Sequence[str]) -> None:
     """One vertex per subject; gender must agree wherever it is given, motions and studies accumulate."""
-    roles = (("participant", "gender", "motion"), ("reference", "reference_gender", "reference_motion"))
-    genders: dict[str, tuple[str, str]] = {}
-    motions: dict[str, set[str]] = {}
-    studies: dict[str, set[str]] = {}
-    for role, gender_column, motion_column in roles:
-        for position, subject in enumerate(table[role]):
-            studies.setdefault(subject, set()).add(table["study"].iat[position])
-            gender = _scalar(table[gender_column].iat[position]) if gender_column in table else None
-            if gender is not None:
-                gender = str(gender).lower()
-                known = genders.setdefault(subject, (gender, where[position]))
-                if known[0] != gender:
-                    raise ResponsesError(f"{where[position]}: column {gender_column!r}: subject {subject!r} "
-                                         f"is {gender!r} here but {known[0]!r} at {known[1]}")
-            motion = _scalar(table[motion_column].iat[position]) if motion_column in table else None
-            if motion is not None:
-                motions.setdefault(subject, set()).update(str(motion).split(";"))
-    for subject in sorted(studies):
-        attributes = {"subject": subject, "study": ";".join(sorted(studies[subject]))}
-        if subject in genders:
-            attributes["gender"] = genders[subject][0]
-        if subject in motions:
-            attributes["motion"] = ";".join(sorted(motions[subject]))
-        graph.add_node(subject, **attributes)
+    roles = []
+    for role, gender_column in (("participant", "gender"), ("reference", "reference_gender")):
+        genders = (table[gender_column].map(lambda v: None if _blank(v) else str(v).lower())
+                   if gender_column in table else pd.Series(None, index=table.index, dtype=object))
+        roles.append(pd.DataFrame({"subject": table[role].to_numpy(), "study": table["study"].to_numpy(),
+                                   "gender": genders.to_numpy(), "column": gender_column, "where": where}))
+    long = pd.concat(roles, ignore_index=True)
+    known = long[long["gender"].notna()]
+    first = known.drop_duplicates("subject").set_index("subject")
+    clash = known[known["gender"].to_numpy() != first.loc[known["subject"], "gender"].to_numpy()]
+    if len(clash):
+        row = clash.iloc[0]
+        earlier = first.loc[row["subject"]]
+        raise ResponsesError(f"{row['where']}: column {row['column']!r}: subject {row['subject']!r} is "
+                             f"{row['gender']!r} here but {earlier['gender']!r} at {earlier['where']}")
+    studies = long.groupby("subject")["study"].agg(lambda values: ";".join(sorted(set(values))))
+    motions = _motion_union(table)
+    nodes = []
+    for subject, study in studies.items():
+        attributes = {"subject": subject, "study": study}
+        if subject in first.index:
+            attributes["gender"] = first.at[subject, "gender"]
+        if subject in motions.index:
+            attributes["motion"] = motions[subject]
+        nodes.append((subject, attributes))
+    graph.add_nodes_from(nodes)
 
 
 def _add_edges(graph: nx.MultiDiGraph, table: pd.DataFrame, extras: Sequence[str]) -> None:
     """One edge per (participant, reference, study) with both questions' answers as suffixed attributes."""
     fields = [f for f in (*PER_ANSWER_FIXED, *extras) if f in table.columns]
-    for (participant, reference, study), group in table.groupby(["participant", "reference", "study"], sort=True):
-        attributes: dict[str, object] = {"study": study}
-        for record in group.to_dict("records"):
-            question = record["question"]
-            attributes[question.lower()] = int(record["recoded"])
-            for field in fields:
-                value = _scalar(record[field])
-                if value is not None:
-                    attributes[_answer_attr(field, question)] = value
-        if "q2" in attributes:
-            lab = DEFAULT_RULE.label(attributes["q2"])
-            if lab is not None:
-                attributes["label"] = lab
-        graph.add_edge(participant, reference, key=study, **attributes)
+    names = {(field, q): _answer_attr(field, q) for field in fields for q in QUESTIONS}
+    edges: dict[tuple[str, str, str], dict[str, object]] = {}
+    keys = zip(table["participant"], table["reference"], table["study"], strict=True)
+    for key, record in zip(keys, table[["question", "recoded", *fields]].to_dict("records"), strict=True):
+        attributes = edges.setdefault(key, {"study": key[2]})
+        question = record["question"]
+        attributes[question.lower()] = int(record["recoded"])
+        for field in fields:
+            value = _scalar(record[field])
+            if value is not None:
+                attributes[names[field, question]] = value
+    for attributes in edges.values():
+        if "q2" in attributes and (lab := DEFAULT_RULE.label(attributes["q2"])) is not None:
+            attributes["label"] = lab
+    graph.add_edges_from((p, r, s, edges[p, r, s]) for p, r, s in sorted(edges))
 
 
 def _edge_answer(graph: nx.MultiDiGraph, participant: str, reference: str, key: str, data: Mapping,

@@ -39,6 +39,7 @@ from pathlib import Path
 
 import numpy as np
 import pandas as pd
+from scipy.spatial.distance import pdist
 from scipy.special import expit
 
 from motion.errors import GaitwebError
@@ -217,15 +218,14 @@ def simulate_study(n_participants: int = 25, gaits_per_gender: int = 5, seed: in
     if not judges:
         raise GaitwebError("no participant has another gait of their gender to judge")
     judge, reference = np.array(judges), np.array(references)
-    same_gender = gaits.genders[:, None] == gaits.genders[None, :]
-    distances = np.linalg.norm(gaits.embedding[:, None, :] - gaits.embedding[None, :, :], axis=-1)
-    pair_distances = distances[same_gender & ~np.eye(n, dtype=bool)]
+    pair_distances = np.concatenate([pdist(gaits.embedding[gaits.genders == g]) for g in np.unique(gaits.genders)])
     scale = float(np.std(pair_distances))
     threshold = float(np.quantile(pair_distances, model.threshold_quantile))
     sensitivity = rng.lognormal(0.0, model.sensitivity_sd, n)
     bias = rng.normal(model.side_bias, model.side_bias_sd, n)
     trials = len(judge)
-    perceived = np.maximum(distances[judge, reference] + rng.normal(0.0, model.distance_noise * scale, trials), 0.0)
+    trial_distances = np.linalg.norm(gaits.embedding[judge] - gaits.embedding[reference], axis=1)
+    perceived = np.maximum(trial_distances + rng.normal(0.0, model.distance_noise * scale, trials), 0.0)
     eta_q2 = model.slope * sensitivity[judge] * (threshold - perceived) / scale
     eta_q1 = model.q1_weight * eta_q2 + rng.normal(0.0, model.q1_noise, trials)
     own_left = rng.random(trials) < 0.5
@@ -251,7 +251,7 @@ def simulate_study(n_participants: int = 25, gaits_per_gender: int = 5, seed: in
         answers["reference_motion"] = answers["reference"] + ".bvh"
     truth = answers[["participant", "reference", "question", "_latent", "_lapsed"]].rename(
         columns={"_latent": "latent", "_lapsed": "lapsed"}).reset_index(drop=True)
-    truth["distance"] = np.tile(distances[judge, reference], 2)[answers.index]
+    truth["distance"] = np.tile(trial_distances, 2)[answers.index]
     truth["perceived_distance"] = np.tile(perceived, 2)[answers.index]
     answers = answers.drop(columns=["_latent", "_lapsed"]).reset_index(drop=True)
     return SimulatedStudy(answers, truth, gaits, model)
