@@ -1,7 +1,103 @@
-"""Command-line commands of the renderer wing (gathered into `gaitweb` by study/cli.py)."""
+"""``gaitweb render …``: clips, pair videos, whole studies and the headless-OpenGL check."""
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import click
 
-commands: list[click.Command] = []
+from .scene import VIEWS, RenderSettings
+
+
+def _settings(size: str, fps: float, view: str, cycles: int | None) -> RenderSettings:
+    width, height = RenderSettings.parse_size(size)
+    return RenderSettings(width=width, height=height, fps=fps, view=view, cycles=cycles)
+
+
+def _common(fn):
+    for option in reversed([
+        click.option("--avatar", "avatar_spec", default="default", show_default=True,
+                     help="default | default:height=1.8,build=0.6,gender=female,skin=#c58c85,… | avatar.glb"),
+        click.option("--joint-map", type=click.Path(exists=True, dir_okay=False), default=None,
+                     help="JSON {\"glb joint\": \"canonical joint\"} for a .glb avatar"),
+        click.option("--cycles", type=int, default=None, help="render N gait cycles (default: the whole walk)"),
+        click.option("--view", type=click.Choice(list(VIEWS)), default="side", show_default=True),
+        click.option("--size", default="640x360", show_default=True, help="WIDTHxHEIGHT, both even"),
+        click.option("--fps", type=float, default=30.0, show_default=True, help="output frame rate"),
+        click.option("-o", "--output", type=click.Path(dir_okay=False), required=True, help="output .mp4"),
+    ]):
+        fn = option(fn)
+    return fn
+
+
+@click.group("render")
+def render_group() -> None:
+    """Render avatars walking: single clips, side-by-side pairs, all stimuli of a study."""
+
+
+@render_group.command("clip")
+@click.argument("motion_path", metavar="MOTION", type=click.Path(exists=True, dir_okay=False))
+@_common
+def clip_command(motion_path, avatar_spec, joint_map, cycles, view, size, fps, output) -> None:
+    """Render MOTION walked by an avatar to an H.264 MP4 (+ PNG poster)."""
+    from .clips import render_clip
+    from .jobs import resolve_avatar, resolve_motion
+
+    info = render_clip(resolve_motion(motion_path), resolve_avatar(avatar_spec, joint_map), output,
+                       _settings(size, fps, view, cycles))
+    click.echo(f"{info.path}: {info.n_frames} frames {info.width}x{info.height} @ {info.fps:g} fps, poster {info.poster}")
+
+
+@render_group.command("pair")
+@click.argument("left", type=click.Path(exists=True, dir_okay=False))
+@click.argument("right", type=click.Path(exists=True, dir_okay=False))
+@_common
+@click.option("--timing", type=click.Choice(["pad", "trim"]), default="pad", show_default=True,
+              help="pad: hold the shorter clip's last frame; trim: cut the longer")
+@click.option("--cache", "cache_dir", type=click.Path(file_okay=False), default=None,
+              help="keep the single clips in this cache folder for reuse")
+def pair_command(left, right, avatar_spec, joint_map, cycles, view, size, fps, output, timing, cache_dir) -> None:
+    """Render the avatar walking LEFT | RIGHT side by side (same camera, light and timing)."""
+    from .clips import render_pair
+    from .jobs import resolve_avatar, resolve_motion
+
+    info = render_pair(resolve_motion(left), resolve_motion(right), resolve_avatar(avatar_spec, joint_map), output,
+                       _settings(size, fps, view, cycles), cache=cache_dir, timing=timing)
+    click.echo(f"{info.path}: {info.n_frames} frames {info.width}x{info.height} @ {info.fps:g} fps, poster {info.poster}")
+
+
+@render_group.command("study")
+@click.argument("manifest_path", metavar="STUDY", type=click.Path(exists=True, dir_okay=False))
+@click.option("--workers", type=int, default=None, help="local worker processes (default: CPU count)")
+@click.option("--scheduler", default=None, help="Dask scheduler address, e.g. tcp://head:8786")
+@click.option("--shard", "shard_spec", default=None, help="K/N: render only this node's part (batch arrays)")
+@click.option("--index", "index_path", type=click.Path(dir_okay=False), default=None,
+              help="where to write the stimulus index (default: STUDY with .stimuli.json)")
+def study_command(manifest_path, workers, scheduler, shard_spec, index_path) -> None:
+    """Render every stimulus of a study manifest that the cache lacks, then write the stimulus index."""
+    from .gl import check_gl
+    from .jobs import load_manifest, parse_shard, render_study_stimuli, write_index
+
+    manifest = load_manifest(manifest_path)
+    shard = parse_shard(shard_spec) if shard_spec else None
+    if scheduler is None:
+        check_gl()
+    jobs = manifest.jobs()
+    stimuli = render_study_stimuli(jobs, manifest.cache_dir, workers=workers, scheduler=scheduler, shard=shard,
+                                   show_bar=True)
+    index = write_index(manifest, stimuli, index_path or Path(manifest_path).with_suffix(".stimuli.json"))
+    rendered = sum(s.rendered for s in stimuli)
+    click.echo(f"{manifest.name}: {len(stimuli)} pair videos ({rendered} rendered now) in {manifest.cache_dir}; "
+               f"index {index}")
+
+
+@render_group.command("check")
+def check_command() -> None:
+    """Check that headless OpenGL renders here (says what to install if not)."""
+    from .gl import check_gl
+
+    info = check_gl()
+    click.echo(f"OpenGL ok: {info['platform']} — {info['renderer']} ({info['version']}), pyrender {info['pyrender']}")
+
+
+commands: list[click.Command] = [render_group]
