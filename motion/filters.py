@@ -113,7 +113,7 @@ def repair_bone_lengths(motion: Motion) -> Motion:
     return motion.copy(skeleton=skeleton, positions=fixed, meta=_record(motion, "repair_bone_lengths"))
 
 
-def _runs(mask: np.ndarray) -> list[tuple[int, int]]:
+def true_runs(mask: np.ndarray) -> list[tuple[int, int]]:
     """Half-open (start, stop) frame runs where ``mask`` (F,) is true."""
     edges = np.diff(np.concatenate([[0], mask.astype(np.int8), [0]]))
     return list(zip(np.flatnonzero(edges == 1), np.flatnonzero(edges == -1), strict=True))
@@ -129,7 +129,7 @@ def _fill_array(values: np.ndarray, missing: np.ndarray, max_frames: int, fps: f
     left: list[str] = []
     for k in np.flatnonzero(missing.any(axis=0)):
         good = ~missing[:, k]
-        for a, b in _runs(missing[:, k]):
+        for a, b in true_runs(missing[:, k]):
             if a > 0 and b < len(values) and b - a <= max_frames and good.sum() >= 2:
                 filled.append((k, a, b))
             else:

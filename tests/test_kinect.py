@@ -97,9 +97,10 @@ def to_camera(walker: np.ndarray, jitter: float = 0.003) -> np.ndarray:
     return moved + [0.2, -0.8, 7.0] + np.random.default_rng(11).normal(0, jitter, walker.shape)
 
 
-def write_wide(path: Path, positions: np.ndarray, fps: float = 30.0, tracking: np.ndarray | None = None) -> Path:
+def write_wide(path: Path, positions: np.ndarray, fps: float = 30.0, tracking: np.ndarray | None = None,
+               names: list[str] = V2_NAMES) -> Path:
     columns = {"Time_ms": np.arange(len(positions)) * 1000.0 / fps}
-    for j, name in enumerate(V2_NAMES):
+    for j, name in enumerate(names):
         for a, axis in enumerate("XYZ"):
             columns[f"{name}_{axis}"] = positions[:, j, a]
         if tracking is not None:
@@ -233,6 +234,24 @@ def test_synthetic_walk_in_a_tilted_rotated_camera_is_recovered(tmp_path):
     assert np.sqrt(np.mean((ours - truth) ** 2)) < 0.012
     assert np.allclose(m.meta["floor_normal_camera"], CAMERA.apply([0, 1, 0]), atol=0.02)
     assert not m.meta["sensor_follows_walker"]
+
+
+def test_generated_walker_seen_by_a_tilted_camera_is_recovered(tmp_path):
+    from motion.walker import generate_walker
+
+    walker = generate_walker(3, duration_s=4.0, fps=30.0)
+    truth = walker.world_positions()
+    path = write_wide(tmp_path / "walker.csv", to_camera(truth), names=walker.skeleton.names)
+    m = read_kinect(path)[0]
+    assert m.meta["space"] == "walker" and not m.meta["flags"]
+    ours = np.stack([joint(m, n) for n in walker.skeleton.names], axis=1)
+    assert np.sqrt(np.mean((ours - truth) ** 2)) < 0.015
+    assert np.abs(ours - truth).max() < 0.06
+
+
+def test_a_ten_frame_clip_is_read(tmp_path):
+    m = read_kinect(write_wide(tmp_path / "short.csv", to_camera(synthetic_walk())[:10]))
+    assert len(m) == 1 and m[0].n_frames == 10 and m[0].meta["space"] == "walker"
 
 
 def test_curved_walk_heading_follows_the_path(tmp_path):

@@ -22,7 +22,7 @@ Cleaning (``clean=True``) reports in ``warnings`` and ``meta["flags"]``, and cut
 the pelvis jumping farther than a person can move in one frame, or the torso length changing by more than
 25 %), and legs leaving the view (``legs_out_of_view``: knee/ankle/foot outside the sensor's field of view,
 frozen, or with a bone length far from the recording's median). Bad stretches up to ``max_gap_s`` are
-interpolated, longer ones split the recording, and pieces shorter than 0.5 s are dropped.
+interpolated, longer ones split the recording, and pieces shorter than 0.5 s cut from it are dropped.
 """
 
 from __future__ import annotations
@@ -37,11 +37,12 @@ from pathlib import Path
 
 import numpy as np
 from numpy.lib.stride_tricks import sliding_window_view
+from scipy.interpolate import interp1d
 
 from ..errors import GaitwebError, MotionFormatError
-from ..filters import fill_gaps
+from ..filters import fill_gaps, true_runs
 from ..frames import to_walker_frame
-from ..motion import NOT_TRACKED, TRACKED, Motion, _interp_columns
+from ..motion import NOT_TRACKED, TRACKED, Motion
 from ..names import CANONICAL_JOINTS, canonical_name, normalize
 from ..skeleton import Skeleton
 
@@ -495,9 +496,6 @@ def _hierarchy(names: list[str]) -> tuple[list[str], np.ndarray]:
         n = stack.pop()
         order.append(n)
         stack.extend(sorted(children[n], key=sort_key, reverse=True))
-    if len(order) != len(names):  # a cycle cannot happen with the tables above, but never lose a joint
-        order += sorted(set(names) - set(order), key=sort_key)
-        parent_of.update({n: root for n in names if n not in order[: len(order)]})
     index = {n: i for i, n in enumerate(order)}
     parents = np.array([-1] + [index[parent_of[n]] for n in order[1:]])
     return order, parents
@@ -627,7 +625,7 @@ def _mark_zero_joints(raw: _Raw) -> None:
     raw.meta.setdefault("flags", []).append("zero_joints")
 
 
-def _time_segments(raw: _Raw, path) -> tuple[float, list[tuple[int, int, np.ndarray | None]]]:
+def _time_segments(raw: _Raw) -> tuple[float, list[tuple[int, int, np.ndarray | None]]]:
     """Frame rate and (start, stop, times) of every gap-free run of frames."""
     if raw.times is None:
         fps = raw.fps or NOMINAL_FPS
@@ -663,17 +661,12 @@ def _uniform(positions: np.ndarray, tracking: np.ndarray | None, times: np.ndarr
     if len(steps) == 0 or np.all(np.abs(steps * fps - 1) <= IRREGULAR_TOLERANCE):
         return positions, tracking, not keep.all()
     grid = times[0] + np.arange(int(np.floor((times[-1] - times[0]) * fps + 1e-9)) + 1) / fps
-    resampled = _interp_columns(times, positions, grid)
+    resampled = interp1d(times, positions, axis=0, assume_sorted=True)(np.clip(grid, times[0], times[-1]))
     if tracking is not None:
         nearest = np.clip(np.searchsorted(times, grid), 1, len(times) - 1)
         nearest -= (grid - times[nearest - 1]) < (times[nearest] - grid)
         tracking = tracking[nearest]
     return resampled, tracking, True
-
-
-def _cut_ranges(mask: np.ndarray, fps: float) -> list[tuple[int, int]]:
-    edges = np.diff(np.concatenate([[0], mask.astype(np.int8), [0]]))
-    return list(zip(np.flatnonzero(edges == 1), np.flatnonzero(edges == -1), strict=True))
 
 
 def _span(a: int, b: int, fps: float, offset: float) -> str:
@@ -713,7 +706,7 @@ def _clean(motion: Motion, sensor: str | None, max_gap_s: float) -> list[Motion]
         shown = "; ".join(f"frame {k} ({offset + k / fps:.2f} s): {reason}" for k, reason in switches[:3])
         more = f"; … {len(switches) - 3} more" if len(switches) > 3 else ""
         warn.append(f"sensor switched bodies {len(switches)} time(s): {shown}{more}")
-        dropped = _cut_ranges(foreign, fps)
+        dropped = true_runs(foreign)
         if dropped:
             warn.append(f"{int(foreign.sum())} frame(s) showing another body dropped: "
                         + ", ".join(_span(a, b, fps, offset) for a, b in dropped[:4])
@@ -725,7 +718,7 @@ def _clean(motion: Motion, sensor: str | None, max_gap_s: float) -> list[Motion]
     if legs_bad.any():
         positions[legs] = np.nan
         tracking[legs] = NOT_TRACKED
-        long_runs = [(a, b) for a, b in _cut_ranges(legs_bad, fps) if (b - a) / fps > max_gap_s]
+        long_runs = [(a, b) for a, b in true_runs(legs_bad) if (b - a) / fps > max_gap_s]
         if long_runs:
             flags.append("legs_out_of_view")
             names = sorted({motion.skeleton.names[j] for j in np.flatnonzero(legs.any(axis=0))})
@@ -733,10 +726,10 @@ def _clean(motion: Motion, sensor: str | None, max_gap_s: float) -> list[Motion]
                         + ", ".join(_span(a, b, fps, offset) for a, b in long_runs[:4])
                         + (f", … {len(long_runs) - 4} more" if len(long_runs) > 4 else "") + "; cut")
     bad = foreign.copy()
-    for a, b in _cut_ranges(legs_bad, fps):
+    for a, b in true_runs(legs_bad):
         if (b - a) / fps > max_gap_s or a == 0 or b == F:
             bad[a:b] = True
-    pieces = [(a, b) for a, b in _cut_ranges(~bad, fps)]
+    pieces = true_runs(~bad)
     joined: list[tuple[int, int]] = []
     for a, b in pieces:  # rejoin pieces separated by a short dropped stretch; it is interpolated below
         if joined and (a - joined[-1][1]) / fps <= max_gap_s and not foreign[joined[-1][1]:a].all():
@@ -749,7 +742,7 @@ def _clean(motion: Motion, sensor: str | None, max_gap_s: float) -> list[Motion]
         if len(good):
             trimmed.append((a + int(good[0]), a + int(good[-1]) + 1))
     joined = trimmed
-    short = [(a, b) for a, b in joined if (b - a) / fps < MIN_SEGMENT_S]
+    short = [(a, b) for a, b in joined if (b - a) / fps < MIN_SEGMENT_S and (a, b) != (0, F)]
     if short:
         warn.append(f"{len(short)} piece(s) shorter than {MIN_SEGMENT_S:g} s after cleaning dropped: "
                     + ", ".join(_span(a, b, fps, offset) for a, b in short[:4])
@@ -806,7 +799,7 @@ def _segments(raw: _Raw, path, *, clean: bool, walker_frame: bool, max_gap_s: fl
     perm = [raw.names.index(n) for n in order]
     positions = raw.positions[:, perm]
     tracking = None if raw.tracking is None else raw.tracking[:, perm]
-    fps, runs = _time_segments(raw, path)
+    fps, runs = _time_segments(raw)
     skeleton = Skeleton(order, parents, _median_offsets(positions, parents, tracking))
     base_meta = {"sensor": sensor, "layout": raw.layout, "space": raw.meta.get("space", "camera"),
                  "n_time_segments": len(runs)}
