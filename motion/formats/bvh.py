@@ -27,6 +27,7 @@ positions and rotations to better than 1e-6.
 
 from __future__ import annotations
 
+import io
 import re
 import warnings
 from dataclasses import dataclass, field
@@ -249,7 +250,28 @@ def _parse_motion_header(text: str, path, motion_line: int) -> tuple[int, float,
 
 
 def _parse_frames(text: str, frame_count: int, n_channels: int, path, first_line: int) -> np.ndarray:
-    """The frame rows as an (frames, channels) float array, checking every row's length."""
+    """The frame rows as an (frames, channels) float array (numpy's C parser, blank lines skipped); any
+    problem is located by :func:`_diagnose_frames` for the message."""
+    values = None
+    if n_channels:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", UserWarning)  # "input contained no data"
+            try:
+                values = np.loadtxt(io.StringIO(text), dtype=np.float64, ndmin=2, comments=None)
+            except ValueError:
+                values = None
+    if values is None or values.shape != (frame_count, n_channels):
+        _diagnose_frames(text, frame_count, n_channels, path, first_line)
+    finite = np.isfinite(values)
+    if not finite.all():
+        row = int(np.flatnonzero(~finite.all(axis=1))[0])
+        rows = np.flatnonzero([bool(line.strip()) for line in text.split("\n")])
+        raise MotionFormatError("frame row holds NaN or infinite values", path, first_line + int(rows[row]))
+    return values
+
+
+def _diagnose_frames(text: str, frame_count: int, n_channels: int, path, first_line: int) -> None:
+    """Raise the error that names the first bad frame row (wrong length, not a number, wrong count)."""
     lines = text.split("\n")
     counts = np.fromiter(map(len, map(str.split, lines)), dtype=np.int64, count=len(lines))
     rows = np.flatnonzero(counts)
@@ -261,23 +283,13 @@ def _parse_frames(text: str, frame_count: int, n_channels: int, path, first_line
         where = first_line + int(rows[frame_count]) if len(rows) > frame_count else first_line + len(lines) - 1
         raise MotionFormatError(f"Frames: {frame_count} declared but {len(rows)} frame rows found"
                                 + (" (file truncated?)" if len(rows) < frame_count else ""), path, where)
-    if n_channels == 0:
-        return np.zeros((frame_count, 0))
-    try:
-        values = np.array(text.split(), dtype=np.float64).reshape(frame_count, n_channels)
-    except ValueError:
-        for i in rows:
-            for tok in lines[i].split():
-                try:
-                    float(tok)
-                except ValueError:
-                    raise MotionFormatError(f"not a number: {tok!r}", path, first_line + int(i)) from None
-        raise
-    finite = np.isfinite(values)
-    if not finite.all():
-        row = int(np.flatnonzero(~finite.all(axis=1))[0])
-        raise MotionFormatError("frame row holds NaN or infinite values", path, first_line + int(rows[row]))
-    return values
+    for i in rows:
+        for tok in lines[i].split():
+            try:
+                float(tok)
+            except ValueError:
+                raise MotionFormatError(f"not a number: {tok!r}", path, first_line + int(i)) from None
+    raise MotionFormatError("unreadable frame rows", path, first_line)
 
 
 def _rotation_order(channels: list[str]) -> str:
