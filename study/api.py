@@ -11,14 +11,14 @@ from __future__ import annotations
 import re
 from datetime import UTC, datetime
 
-from flask import Blueprint, abort, jsonify, request
+from flask import Blueprint, abort, jsonify, request, session
 from flask_login import login_required
-from sqlalchemy import func, select
-from sqlalchemy.exc import IntegrityError
+from sqlalchemy import func, insert, select, update
+from sqlalchemy.dialects import postgresql, sqlite
 
 from . import db
-from .models import Job, Response, ResponseAudit, Trial, TrialEvent
-from .participant import completion_redirect, current, next_step
+from .models import Job, Participant, Response, ResponseAudit, Trial, TrialEvent, questions_of
+from .participant import completion_redirect, current, may_take_part, next_step
 
 api = Blueprint("api", __name__)
 
@@ -47,19 +47,43 @@ def _assigned_trial(person, data: dict) -> Trial | None:
     return trial if trial is not None and trial.participant_id == person.id else None
 
 
+ANSWERING = (Participant.id, Participant.consent, Participant.reported_gender, Participant.instructions_at,
+             Participant.finished_at, Participant.withdrawn_at, Participant.excluded, Participant.started_at)
+RESPONSE_KEY = ("participant_id", "trial_id", "question")
+
+
+def _insert(dialect: str):
+    """INSERT … ON CONFLICT DO NOTHING for the database in use (SQLite and PostgreSQL both have it)."""
+    return postgresql.insert if dialect == "postgresql" else sqlite.insert
+
+
 @api.post("/answers")
 def save_answer():
-    """Save one answer: ``{trial_id, question, value, idempotency_key, response_time_ms}``."""
-    person = current()
+    """Save one answer: ``{trial_id, question, value, idempotency_key, response_time_ms}``.
+
+    The hot path of the survey, so it runs a handful of Core statements in one short transaction: read
+    the participant's state and the trial, insert-or-nothing on the unique key, and only when a row was
+    there already compare keys and values (update + audit row on a change).
+    """
+    s = db.session()
+    participant_id = session.get("participant_id")
+    person = s.execute(select(*ANSWERING).where(Participant.id == participant_id)).first() if participant_id else None
+    if not may_take_part(person):
+        abort(404)
     if next_step(person) != ".trial":
         return bad_request("answers are accepted only during the trials")
     data = _payload()
-    trial = _assigned_trial(person, data)
+    trial_id = data.get("trial_id")
+    trial = None
+    if isinstance(trial_id, int) and not isinstance(trial_id, bool):
+        trial = s.execute(select(Trial.id, Trial.kind).where(Trial.id == trial_id,
+                                                             Trial.participant_id == person.id)).first()
     if trial is None:
         return bad_request("trial_id is not a trial assigned to you")
+    questions = questions_of(trial.kind)
     question, value, key = data.get("question"), data.get("value"), data.get("idempotency_key")
-    if question not in trial.questions:
-        return bad_request(f"question must be one of {', '.join(trial.questions)} for this trial")
+    if question not in questions:
+        return bad_request(f"question must be one of {', '.join(questions)} for this trial")
     allowed = CHOICES.get(question, LIKERT)
     if not isinstance(value, int) or isinstance(value, bool) or value not in allowed:
         return bad_request(f"value must be an integer from {allowed[0]} to {allowed[-1]}")
@@ -69,31 +93,33 @@ def save_answer():
     if elapsed is not None and (not isinstance(elapsed, int | float) or isinstance(elapsed, bool)
                                 or not 0 <= elapsed < 86_400_000):
         return bad_request("response_time_ms must be a number of milliseconds")
+    elapsed = None if elapsed is None else int(elapsed)
 
-    s = db.session()
     now = datetime.now(UTC)
     where = (Response.participant_id == person.id, Response.trial_id == trial.id, Response.question == question)
-    row = s.scalar(select(Response).where(*where))
-    if row is None:
-        s.add(Response(participant_id=person.id, trial_id=trial.id, question=question, value=value,
-                       idempotency_key=key, response_time_ms=None if elapsed is None else int(elapsed),
-                       created_at=now, updated_at=now))
-        if person.started_at is None:
-            person.started_at = now
-        try:
-            s.commit()
-        except IntegrityError:  # the same answer raced in from a retry: the first one stands
-            s.rollback()
-            row = s.scalar(select(Response).where(*where))
-    if row is not None and row.idempotency_key != key:
-        if row.value != value:
-            s.add(ResponseAudit(participant_id=person.id, trial_id=trial.id, question=question,
-                                old_value=row.value, new_value=value, idempotency_key=key, at=now))
-        row.value, row.idempotency_key, row.updated_at = value, key, now
-        if elapsed is not None:
-            row.response_time_ms = int(elapsed)
-        s.commit()
-    return jsonify(saved=True, trial_id=trial.id, question=question, value=value if row is None else row.value)
+    inserted = s.execute(
+        _insert(s.bind.dialect.name)(Response)
+        .values(participant_id=person.id, trial_id=trial.id, question=question, value=value, idempotency_key=key,
+                response_time_ms=elapsed, created_at=now, updated_at=now)
+        .on_conflict_do_nothing(index_elements=RESPONSE_KEY)).rowcount == 1
+    if inserted and person.started_at is None:
+        s.execute(update(Participant).where(Participant.id == person.id, Participant.started_at.is_(None))
+                  .values(started_at=now))
+    if not inserted:
+        existing = s.execute(select(Response.value, Response.idempotency_key).where(*where).with_for_update()).one()
+        if existing.idempotency_key != key:  # a new answer, not a retry of the saved one
+            if existing.value != value:
+                s.execute(insert(ResponseAudit).values(participant_id=person.id, trial_id=trial.id, question=question,
+                                                       old_value=existing.value, new_value=value,
+                                                       idempotency_key=key, at=now))
+            changes = {"value": value, "idempotency_key": key, "updated_at": now}
+            if elapsed is not None:
+                changes["response_time_ms"] = elapsed
+            s.execute(update(Response).where(*where).values(**changes))
+        else:
+            value = existing.value
+    s.commit()
+    return jsonify(saved=True, trial_id=trial.id, question=question, value=value)
 
 
 @api.post("/events")

@@ -150,8 +150,12 @@ class Trial(Base):
 
     @property
     def questions(self) -> tuple[str, ...]:
-        """Section 1 asks one forced choice; section 2 asks Q1 and Q2 on the 7-point scale."""
-        return ("choice",) if self.kind == "2afc" else ("q1", "q2")
+        return questions_of(self.kind)
+
+
+def questions_of(kind: str) -> tuple[str, ...]:
+    """Section 1 asks one forced choice; section 2 asks Q1 and Q2 on the 7-point scale."""
+    return ("choice",) if kind == "2afc" else ("q1", "q2")
 
 
 class Response(Base):

@@ -37,17 +37,22 @@ PLATFORM_PARAMETERS = {  # platform → (participant id parameter, other paramet
 }
 
 
+def may_take_part(person) -> bool:
+    """Whether a participant (model or row with the same fields) can still use the survey."""
+    return person is not None and person.withdrawn_at is None and not person.excluded and person.consent is not False
+
+
 def current() -> Participant:
     """The participant of this session; 404 when there is none or they can no longer take part."""
     participant_id = session.get("participant_id")
     person = db.session().get(Participant, participant_id) if participant_id else None
-    if person is None or person.withdrawn_at is not None or person.excluded or person.consent is False:
+    if not may_take_part(person):
         abort(404)
     return person
 
 
 def _enter(person: Participant | None):
-    if person is None or person.withdrawn_at is not None or person.excluded or person.consent is False:
+    if not may_take_part(person):
         abort(404)
     session.clear()
     session.permanent = True
@@ -80,8 +85,8 @@ def platform_entry(study_id: int, platform: str):
     return _enter(person)
 
 
-def next_step(person: Participant) -> str:
-    """The endpoint where this participant continues."""
+def next_step(person) -> str:
+    """The endpoint where this participant (model or row with the same fields) continues."""
     if person.finished_at is not None:
         return ".complete"
     if person.consent is None:
