@@ -204,6 +204,27 @@ def _heading_vectors(progress: Progress) -> np.ndarray:
     return _fill_forward_back(heading)
 
 
+def _foot_locked_drift(motion: Motion) -> np.ndarray:
+    """(F, 3) horizontal translation that keeps the stance foot still: the ground motion a sensor that
+    turned to follow the walker did not see (its turning shows up as the stance foot sliding backwards)."""
+    feet = _foot_indices(motion)
+    pos = motion.positions
+    heights = np.where(_valid(motion, feet), pos[:, feet, 1], np.inf)
+    stance = np.argmin(heights, axis=1)
+    foot = pos[np.arange(motion.n_frames), [feet[s] for s in stance]]
+    velocity = np.full_like(foot, np.nan)
+    velocity[1:-1] = (foot[2:] - foot[:-2]) * motion.fps / 2
+    same = np.zeros(motion.n_frames, bool)
+    same[1:-1] = (stance[2:] == stance[1:-1]) & (stance[:-2] == stance[1:-1])
+    velocity[~same] = np.nan
+    window = max(3, int(round(0.2 * motion.fps)))
+    slide = _fill_forward_back(_nan_smooth(velocity, window))
+    drift = -np.cumsum(slide, axis=0) / motion.fps
+    drift -= drift[0]
+    drift[:, 1] = 0.0
+    return drift
+
+
 def to_walker_frame(motion: Motion, floor: Floor | None = None) -> Motion:
     """The motion in the walker frame (see the module notes): rotated so the floor normal is +Y and the
     initial walking direction is +Z, moved so the floor under the first-frame pelvis is the origin.
@@ -239,12 +260,7 @@ def to_walker_frame(motion: Motion, floor: Floor | None = None) -> Motion:
     walker = levelled.transformed(yaw, shift)
     headings = yaw.apply(headings)
     if progress.sensor_follows and walker.positions is not None:
-        seen = np.gradient(_fill_forward_back(walker.pelvis_trajectory()), 1.0 / motion.fps, axis=0)
-        ground = yaw.apply(progress.velocity)
-        drift = np.cumsum(ground - seen * np.array([1.0, 0.0, 1.0]), axis=0) / motion.fps
-        drift -= drift[0]
-        drift[:, 1] = 0.0
-        walker = walker.copy(positions=walker.positions + drift[:, None, :])
+        walker = walker.copy(positions=walker.positions + _foot_locked_drift(walker)[:, None, :])
         warnings.append(f"the sensor followed the walker (pelvis {progress.pelvis_speed:.2f} m/s in view vs "
                         f"{progress.relative_speed:.2f} m/s over the stance foot): ground translation rebuilt "
                         "from the stance foot")

@@ -18,6 +18,7 @@ from hypothesis import strategies as st
 from scipy.spatial.transform import Rotation
 
 from motion import Motion, MotionFormatError
+from motion.filters import lowpass
 from motion.formats.kinect import parse_kinect, read_kinect, sniff_kinect
 from motion.motion import NOT_TRACKED
 
@@ -278,9 +279,22 @@ def test_sensor_that_follows_the_walker_is_detected_and_translation_rebuilt(tmp_
     assert abs(path[-1, 0] - path[0, 0]) < 0.3
 
 
+def stance_foot_speed(m: Motion) -> float:
+    """Median horizontal speed (m/s) of the lower foot, low-passed at 4 Hz against Kinect jitter."""
+    m = lowpass(m, 4.0)
+    feet = [m.skeleton.canonical["left_toe"], m.skeleton.canonical["right_toe"]]
+    lower = np.argmin(m.positions[:, feet, 1], axis=1)
+    foot = m.positions[np.arange(m.n_frames), np.array(feet)[lower]][:, [0, 2]]
+    speed = np.linalg.norm(np.diff(foot, axis=0), axis=1) * m.fps
+    return float(np.median(speed[lower[1:] == lower[:-1]]))
+
+
 def test_andersson_turntable_walk_in_the_walker_frame(shared_data):
-    m = read_kinect(shared_data / KINECT / "andersson_kinectgait/Person003/2.txt")[0]
+    path = shared_data / KINECT / "andersson_kinectgait/Person003/2.txt"
+    m = read_kinect(path)[0]
     assert m.meta["sensor_follows_walker"]
+    assert stance_foot_speed(m) < 0.3  # the rebuilt translation keeps the stance foot (nearly) still ...
+    assert 0.7 < m.speed() < 1.5  # ... and the walker moves at a walking speed
     feet = m.positions[:, [m.skeleton.canonical["left_toe"], m.skeleton.canonical["right_toe"]], 1]
     assert abs(np.nanmedian(np.nanmin(feet, axis=1))) < 0.02
     assert 0.8 < np.median(m.pelvis_trajectory()[:, 1]) < 1.2
@@ -408,6 +422,8 @@ HEADER = "Time_ms,SpineBase_X,SpineBase_Y,SpineBase_Z,HipLeft_X,HipLeft_Y,HipLef
     (f"{HEADER}\n0,1,2,3,1,2,3\n33,1,2,3,1\n", r":3: row has 5 cells"),
     ("0,1,2,3,1,2,3\n33,1,2,3,1,2,3\n", r":1: no header row"),
     (f"{HEADER}\n", r"header but no frames"),
+    ("Time_ms,SpineBase_X,SpineBase_Y,SpineBase_Z,KneeLeft_X,KneeLeft_Y\n0,1,2,3,1,2\n",
+     r":1: header: joint 'KneeLeft' has no Z column"),
     ("Head;1;2;3\nNeck;1;2\n", r":2: expected Joint;x;y;z"),
     ("Head;1;2;3\nNeck;1;2;x\n", r":2: joint 'Neck': 'x'"),
     ('{"frames": [{"joints": {"Head": [1, 2]}}]}', r"frames\[0\]\.joints\.Head"),

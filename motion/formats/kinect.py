@@ -179,7 +179,7 @@ class _Columns:
     ignored: list[str]
 
 
-def _classify_header(cells: list[str], path=None) -> _Columns:
+def _classify_header(cells: list[str], path=None, line: int = 1) -> _Columns:
     """Map header cells to joint coordinates, tracking states, time and floor plane columns."""
     joints: dict[str, list[int | None]] = {}
     states: dict[str, int] = {}
@@ -211,10 +211,14 @@ def _classify_header(cells: list[str], path=None) -> _Columns:
         slots = joints.setdefault(joint, [None, None, None])
         if slots[axis] is not None:
             raise MotionFormatError(f"header: joint {joint!r} has two {'XYZ'[axis]} columns "
-                                    f"({slots[axis] + 1} and {i + 1})", path, 1)
+                                    f"({slots[axis] + 1} and {i + 1})", path, line)
         slots[axis] = i
         last_joint = joint
     complete = {j: c for j, c in joints.items() if None not in c}
+    for j, c in joints.items():  # a known joint with a coordinate missing is an error; others are extras
+        if j not in complete and canonical_name(j) is not None:
+            missing = "/".join("XYZ"[a] for a in range(3) if c[a] is None)
+            raise MotionFormatError(f"header: joint {j!r} has no {missing} column", path, line)
     ignored += [cells[i] for j, c in joints.items() if j not in complete for i in c if i is not None]
     return _Columns(complete, states, time, time_name, floor, ignored)
 
@@ -230,7 +234,7 @@ def _parse_wide(text: str, path) -> _Raw:
     if sum(_is_number(c) for c in cells) > len(cells) / 2:
         raise MotionFormatError("no header row: the first line holds numbers; a wide Kinect table needs "
                                 "column names such as SpineBase_X", path, header_no)
-    columns = _classify_header(cells, path)
+    columns = _classify_header(cells, path, header_no)
     if not columns.joints:
         raise MotionFormatError("no joint columns found in the header (expected <Joint>_X, <Joint>_Y, "
                                 "<Joint>_Z)", path, header_no)
