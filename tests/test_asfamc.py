@@ -47,6 +47,9 @@ def test_read_asf_skeleton(shared_data: Path) -> None:
 def test_every_real_amc_parses(amc: str, asf: str, frames: int, shared_data: Path) -> None:
     motion = read_amc(shared_data / amc, shared_data / asf)
     assert motion.n_frames == frames and motion.fps == 120.0 and motion.format == "amc"
+    assert motion.warnings == ["AMC stores no frame rate: assumed 120 Hz (CMU's capture rate)"]
+    assert read_amc(shared_data / amc, shared_data / asf, fps=60).fps == 60 and not read_amc(
+        shared_data / amc, shared_data / asf, fps=60).warnings
     assert motion.meta["units"] == "cmu"
     pos = motion.world_positions()
     assert np.isfinite(pos).all()

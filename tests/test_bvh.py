@@ -378,3 +378,10 @@ def test_binary_and_missing_files(tmp_path: Path) -> None:
         read_bvh(latin)
     with pytest.raises(MotionFormatError, match="cannot read"):
         read_bvh(tmp_path / "absent.bvh")
+
+
+def test_other_up_axis_is_reported(shared_data: Path) -> None:
+    """pybvh's example stands along +Z: read as is, with a warning; CMU files stand along +Y."""
+    z_up = read_bvh(shared_data / "edge/pybvh/bvh_example.bvh")
+    assert z_up.meta["up_axis"] == "+z" and any("stands along +z" in w for w in z_up.warnings)
+    assert read_bvh(shared_data / CMU_MB / "02_01.bvh").meta["up_axis"] == "+y"

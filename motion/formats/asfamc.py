@@ -234,14 +234,17 @@ def _axis_order(tokens: list[str], i: int, path, line: int) -> str:
 
 
 # --------------------------------------------------------------------------------- AMC
-def read_amc(path: str | PathLike, asf: str | PathLike | AsfSkeleton, *, fps: float = DEFAULT_AMC_FPS) -> Motion:
-    """Read an AMC motion with its ASF skeleton (a path or an :func:`read_asf` result), in metres."""
+def read_amc(path: str | PathLike, asf: str | PathLike | AsfSkeleton, *, fps: float | None = None) -> Motion:
+    """Read an AMC motion with its ASF skeleton (a path or an :func:`read_asf` result), in metres.
+
+    AMC files do not store their frame rate: without ``fps`` the CMU rate (120 Hz) is assumed and a
+    warning says so."""
     skeleton = asf if isinstance(asf, AsfSkeleton) else read_asf(asf)
     return parse_amc(read_text(path), skeleton, path=path, fps=fps)
 
 
 def parse_amc(text: str, skeleton: AsfSkeleton, path: str | PathLike | None = None,
-              fps: float = DEFAULT_AMC_FPS) -> Motion:
+              fps: float | None = None) -> Motion:
     """Parse AMC text against its skeleton; every frame must list every bone that has dofs once."""
     if not isinstance(skeleton, AsfSkeleton):
         raise GaitwebError("read_amc needs the skeleton from read_asf (it keeps the bones' axes and dofs)")
@@ -305,8 +308,9 @@ def parse_amc(text: str, skeleton: AsfSkeleton, path: str | PathLike | None = No
             rotations[:, j] = (c * m * c.inv()).as_quat()
     moved = bool(np.any(translations[:, 1:] != skeleton.offsets[1:]))
     base = Skeleton(skeleton.names, skeleton.parents, skeleton.offsets, skeleton.end_sites)
-    return Motion(base, fps, rotations=rotations, root_positions=translations[:, 0],
-                  local_translations=translations if moved else None,
+    notes = [] if fps else [f"AMC stores no frame rate: assumed {DEFAULT_AMC_FPS:g} Hz (CMU's capture rate)"]
+    return Motion(base, fps or DEFAULT_AMC_FPS, rotations=rotations, root_positions=translations[:, 0],
+                  local_translations=translations if moved else None, warnings=notes,
                   source=None if path is None else str(path), format="amc",
                   meta={"units": _unit_name(skeleton.length_scale), "unit_scale": skeleton.length_scale,
                         "asf": skeleton.source,

@@ -108,7 +108,22 @@ def parse_bvh(text: str, path: str | PathLike | None = None, units: str | float 
         raise
     except GaitwebError as err:  # e.g. duplicate joint names
         raise MotionFormatError(str(err), path) from err
+    _check_up_axis(motion)
     return _handle_glitches(motion, values, joints, trim_glitches)
+
+
+def _check_up_axis(motion: Motion) -> None:
+    """Warn when the body stands along another axis than +Y (e.g. Z-up exports); ``meta["up_axis"]``."""
+    sk = motion.skeleton
+    if not sk.has("pelvis", "head"):
+        return
+    sample = motion[:: max(1, motion.n_frames // 50)].world_positions()
+    up = np.median(sample[:, sk.canonical["head"]] - sample[:, sk.canonical["pelvis"]], axis=0)
+    axis = int(np.argmax(np.abs(up)))
+    motion.meta["up_axis"] = f"{'+-'[int(up[axis] < 0)]}{'xyz'[axis]}"
+    if motion.meta["up_axis"] != "+y":
+        motion.warnings.append(f"the body stands along {motion.meta['up_axis']} (pelvis to head), not +y: the "
+                               "file seems to use another up axis; gaitweb expects Y up")
 
 
 def _tokens(text: str) -> list[tuple[str, int]]:
