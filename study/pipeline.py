@@ -5,6 +5,7 @@ the web app and its tests do not depend on how those wings work inside.
 
 from __future__ import annotations
 
+import tempfile
 from collections.abc import Iterable, Mapping
 from dataclasses import dataclass
 from pathlib import Path
@@ -16,6 +17,7 @@ from analysis.recode import QUESTIONS, SCREEN_LABELS, LabelRule, recode_series
 from motion.errors import GaitwebError
 
 MIN_CYCLES = 2
+CLIP_LEAD_IN_S = 0.25
 LIKERT_LABELS = {1: SCREEN_LABELS[1], 2: "Left better", 3: "Left slightly better", 4: SCREEN_LABELS[4],
                  5: "Right slightly better", 6: "Right better", 7: SCREEN_LABELS[7]}
 QUESTION_TEXT = {"q1": QUESTIONS["Q1"], "q2": QUESTIONS["Q2"]}
@@ -36,19 +38,25 @@ def check_avatar(attributes: Mapping[str, object], where: str) -> dict:
     return {k: v for k, v in vars(parsed).items() if v not in ("", None)}
 
 
+def load_walk(path: str | Path, asf: str | Path | None = None):
+    """A participant's walk through the motion wing's readers (BVH, AMC + ASF, Kinect exports)."""
+    from motion import io
+
+    return io.load(Path(path), asf=Path(asf)) if asf else io.load(Path(path))
+
+
 def inspect_walk(path: Path, asf: Path | None = None) -> dict:
     """Read a walk and report what the stimuli need: cycles found, duration, warnings, content hash.
 
     Raises ``UnusableRecording`` when fewer than ``MIN_CYCLES`` gait cycles are found.
     """
-    from motion import cycles, io
+    from motion import cycles
 
-    motion = io.load(path, asf=asf) if asf is not None else io.load(path)
+    motion = load_walk(path, asf)
     found = cycles.cycles(motion)
-    report = {"format": motion.format, "frames": int(len(motion.world_positions())),
-              "fps": float(motion.fps), "duration_s": round(len(motion.world_positions()) / motion.fps, 3),
-              "cycles": len(found), "warnings": [str(w) for w in motion.warnings],
-              "content_hash": motion.content_hash()}
+    report = {"format": motion.format, "frames": int(motion.n_frames), "fps": float(motion.fps),
+              "duration_s": round(motion.n_frames / motion.fps, 3), "cycles": len(found),
+              "warnings": [str(w) for w in motion.warnings], "content_hash": motion.content_hash()}
     if len(found) < MIN_CYCLES:
         raise UnusableRecording(f"{path.name}: {len(found)} gait cycle(s) found, at least {MIN_CYCLES} are "
                                 "needed (is it a straight walk of a few steps?)")
@@ -65,34 +73,45 @@ class RenderContext:
 
 
 def render_trial(spec: Mapping, out_path: Path, context: RenderContext) -> None:
-    """Render one trial's synchronized side-by-side video through the renderer."""
-    from motion import cycles, io, walker
-    from renderer import avatar as avatars
-    from renderer import clips
+    """Render one trial's synchronized side-by-side video through the renderer.
 
-    def clip_of(side: Mapping):
-        if side["gait"] == "generic":
-            motion = walker.generate_walker(0)
-        else:
-            walk, asf = context.walks[side["gait"]]
-            motion = io.load(Path(walk), asf=Path(asf)) if asf else io.load(Path(walk))
-        found = cycles.cycles(motion)
-        start = min(side.get("clip", 0), max(len(found) - context.cycles_per_clip, 0))
-        chosen = found[start:start + context.cycles_per_clip] or found
-        return motion[chosen[0].start_index:chosen[-1].end_index]
+    Clip ``i`` of a walk starts at its ``i``-th gait cycle (so section 1's pairs show different steps) and
+    lasts ``cycles_per_clip`` cycles; the generic gait is the motion wing's procedural walker.
+    """
+    from motion import cycles, walker
+    from renderer import avatar as avatars
+    from renderer import clips, video
+    from renderer.gltf import load_glb
+    from renderer.scene import RenderSettings
+
+    settings = RenderSettings(cycles=context.cycles_per_clip)
+
+    def motion_of(side: Mapping):
+        motion = walker.generate_walker(0) if side["gait"] == "generic" else load_walk(*context.walks[side["gait"]])
+        found = sorted(cycles.cycles(motion), key=lambda c: c.start_index)
+        first = min(int(side.get("clip", 0)), max(len(found) - context.cycles_per_clip, 0))
+        if not first:
+            return motion
+        # Start a little before the chosen cycle so that its first event is still detected; a walk too
+        # short for that keeps its first cycle.
+        later = motion[max(found[first].start_index - int(CLIP_LEAD_IN_S * motion.fps), 0):]
+        return later if cycles.cycles(later) else motion
 
     def avatar_of(code: str):
         if code == "generic":
             return avatars.default_avatar({})
-        spec_ = context.avatars[code]
-        return avatars.load_glb(spec_["glb"]) if "glb" in spec_ else avatars.default_avatar(spec_)
+        attributes = context.avatars[code]
+        return load_glb(attributes["glb"]) if "glb" in attributes else avatars.default_avatar(attributes)
 
     left, right = spec["left"], spec["right"]
     if left["avatar"] == right["avatar"]:
-        clips.render_pair(clip_of(left), clip_of(right), avatar_of(left["avatar"]), out_path)
-    else:
-        clips.render_pair(clip_of(left), clip_of(right), (avatar_of(left["avatar"]),
-                                                          avatar_of(right["avatar"])), out_path)
+        clips.render_pair(motion_of(left), motion_of(right), avatar_of(left["avatar"]), out_path, settings, poster=None)
+        return
+    with tempfile.TemporaryDirectory(prefix="gaitweb-trial-") as scratch:
+        halves = [Path(scratch) / "left.mp4", Path(scratch) / "right.mp4"]
+        for side, half in zip((left, right), halves, strict=True):
+            clips.render_clip(motion_of(side), avatar_of(side["avatar"]), half, settings, poster=None)
+        video.compose_side_by_side(halves[0], halves[1], out_path, "pad", None)
 
 
 def recoded_and_labels(tidy: pd.DataFrame) -> pd.DataFrame:
@@ -113,8 +132,18 @@ def gaitweb(records: Iterable[Mapping[str, object]], study: str) -> GaitWeb:
     return GaitWeb.from_records(records, study=study)
 
 
-def train_model(web: GaitWeb, walks: Mapping[str, tuple[str, str | None]], out_path: Path) -> dict:
-    """Train the pair classifier on the web's labels with each subject's walk; returns the model card."""
+def train_model(web: GaitWeb, walks: Mapping[str, tuple[str, str | None]], out_dir: Path) -> dict:
+    """Train the analysis wing's pair classifier on the web's labels and each subject's walk; returns the
+    model card. The walks are linked into a scratch folder under the subjects' codes, as it expects."""
     from analysis import models
 
-    return models.train_from_gaitweb(web, walks, out_path)
+    with tempfile.TemporaryDirectory(prefix="gaitweb-train-") as scratch:
+        folder = Path(scratch)
+        web_path = web.write(folder / "gaitweb.csv")
+        motions = folder / "motions"
+        motions.mkdir()
+        for code, (walk, asf) in walks.items():
+            (motions / f"{code}{Path(walk).suffix}").symlink_to(Path(walk).resolve())
+            if asf:
+                (motions / Path(asf).name).symlink_to(Path(asf).resolve())
+        return models.train([web_path], motions, out_dir).card
