@@ -34,17 +34,30 @@ def _bvhio_positions(path: Path, frames: np.ndarray) -> tuple[list[str], np.ndar
     return [j.Name for j in joints], out
 
 
+def _with_frames(path: Path, frames: np.ndarray, folder: Path) -> Path:
+    """A copy of the BVH holding only the given frame rows (bvhio poses each frame on its own, and it
+    reads long files slowly: 14 s for the 2,752 frames of 01_01)."""
+    text = path.read_text()
+    time_line = re.search(r"^\s*Frame\s+Time:.*$", text, re.MULTILINE)
+    rows = [row for row in text[time_line.end():].splitlines() if row.strip()]
+    header = re.sub(r"Frames:\s*\d+", f"Frames: {len(frames)}", text[:time_line.end()])
+    out = folder / path.name
+    out.write_text(header + "\n" + "\n".join(rows[i] for i in frames) + "\n")
+    return out
+
+
 def _rotation_matrices(motion) -> np.ndarray:
     return motion.global_rotation_matrices()
 
 
 # ----------------------------------------------------------------- agreement with bvhio
 @pytest.mark.parametrize("path", REAL_BVH, ids=_rel)
-def test_world_positions_agree_with_bvhio(path: Path, shared_data: Path) -> None:
-    """Every real BVH: our FK equals bvhio's within 1e-5 m (bvhio computes in float32, in file units)."""
+def test_world_positions_agree_with_bvhio(path: Path, shared_data: Path, tmp_path: Path) -> None:
+    """Every real BVH: our FK equals bvhio's within 1e-5 m (bvhio computes in float32, in file units) on
+    30 frames spread over the take (first and last included)."""
     motion = read_bvh(path, trim_glitches=False)
     frames = np.unique(np.linspace(0, motion.n_frames - 1, 30).astype(int))
-    names, reference = _bvhio_positions(path, frames)
+    names, reference = _bvhio_positions(_with_frames(path, frames, tmp_path), np.arange(len(frames)))
     assert names == motion.skeleton.names
     ours = motion.world_positions()[frames]
     assert np.abs(reference * motion.meta["unit_scale"] - ours).max() < 1e-5
