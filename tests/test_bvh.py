@@ -199,16 +199,15 @@ def test_static_or_clean_files_have_no_glitches(rel: str, shared_data: Path) -> 
 
 
 def test_find_glitch_frames_on_raw_rows() -> None:
-    from motion.formats.bvh import _Joint
-
-    joints = [_Joint("Hips", -1, 1, np.zeros(3), ["Xposition", "Yposition", "Zposition", "Zrotation",
-                                                  "Xrotation", "Yrotation"]),
-              _Joint("Spine", 0, 2, np.ones(3), ["Zrotation", "Xrotation", "Yrotation"])]
+    rotation_columns = np.arange(3, 9)  # a 6-channel root (positions first) and a 3-channel joint
     rows = np.random.default_rng(0).normal(size=(6, 9)) + 1
     rows[0, 3:] = 0          # T-pose: positions set, rotations zero
     rows[3] = 0              # all-zero
-    assert find_glitch_frames(rows, joints) == {0: "T-pose reference", 3: "all-zero"}
-    assert find_glitch_frames(np.zeros((4, 9)), joints) == {}
+    assert find_glitch_frames(rows, rotation_columns) == {0: "T-pose reference", 3: "all-zero"}
+    rows[2, 4:] = 0          # 5 of 6 rotations zero (83 %): also a reference frame
+    assert find_glitch_frames(rows, rotation_columns) == {0: "T-pose reference", 2: "T-pose reference",
+                                                          3: "all-zero"}
+    assert find_glitch_frames(np.zeros((4, 9)), rotation_columns) == {}  # every frame alike: none
 
 
 # -------------------------------------------------------------------- layout variants

@@ -352,16 +352,16 @@ def detect_units(skeleton: Skeleton) -> tuple[str, float]:
 
     The size is the leg length (hip to ankle, summed bone lengths, mean of both legs) when the skeleton
     has canonical legs, else the largest extent of the rest pose below the root (T-pose height or span).
-    The unit chosen
-    is the one that brings the size nearest (in ratio) to a typical adult (leg 0.85 m, extent 1.7 m); the
-    thresholds are the geometric means between neighbouring units. For a leg length L in file units:
+    The unit chosen is the one that brings the size nearest (in ratio) to a typical adult (leg 0.85 m,
+    extent 1.7 m); the thresholds are the geometric means between neighbouring units. For a leg length L in file units:
     L < 3.6 → metres, < 22.5 → CMU units (1/0.45 inch), < 53 → inches, < 269 → centimetres, else
     millimetres (for the extent, twice these numbers).
     """
+    size, typical = 0.0, TYPICAL_LEG_M
     try:
-        size, typical = skeleton.leg_length(), TYPICAL_LEG_M
-    except GaitwebError:
-        size, typical = 0.0, TYPICAL_LEG_M
+        size = skeleton.leg_length()
+    except GaitwebError:  # no canonical legs, or an "ankle" that is not below its "hip"
+        pass
     if not size > 0:
         rest = skeleton.rest_positions()
         ends = [rest[j] + o for j, o in skeleton.end_sites.items()]
@@ -375,8 +375,9 @@ def detect_units(skeleton: Skeleton) -> tuple[str, float]:
 
 
 # ------------------------------------------------------------------------ glitches
-def find_glitch_frames(values: np.ndarray, joints: list[_Joint]) -> dict[int, str]:
-    """0-based frame index → kind ("all-zero" or "T-pose reference") of the glitch frames in the raw rows.
+def find_glitch_frames(values: np.ndarray, rotation_columns: np.ndarray) -> dict[int, str]:
+    """0-based frame index → kind ("all-zero" or "T-pose reference") of the glitch frames in the raw
+    (frames, channels) rows, given which columns are rotation channels.
 
     A frame is all-zero when every channel is exactly 0; it is a T-pose reference frame when at least
     80 % of its rotation channels are exactly 0 while the take's median frame has fewer than 50 % —
@@ -384,8 +385,7 @@ def find_glitch_frames(values: np.ndarray, joints: list[_Joint]) -> dict[int, st
     """
     if values.size == 0:
         return {}
-    rot_cols = np.array([i for i, c in enumerate(c for j in joints for c in j.channels)
-                         if c.lower().endswith("rotation")], dtype=np.int64)
+    rot_cols = np.asarray(rotation_columns, dtype=np.int64)
     all_zero = ~values.any(axis=1)
     glitch = {int(i): "all-zero" for i in np.flatnonzero(all_zero)}
     if rot_cols.size:
@@ -415,7 +415,8 @@ def _describe(glitches: dict[int, str], frames) -> str:
 
 def _handle_glitches(motion: Motion, values: np.ndarray, joints: list[_Joint], trim: bool) -> Motion:
     """Report glitch frames; when ``trim``, cut the runs at the ends and bridge short interior runs."""
-    glitches = find_glitch_frames(values, joints)
+    channels = [c for j in joints for c in j.channels]
+    glitches = find_glitch_frames(values, [i for i, c in enumerate(channels) if c.lower().endswith("rotation")])
     if not glitches:
         return motion
     n = motion.n_frames
