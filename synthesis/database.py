@@ -59,6 +59,14 @@ def walk_cycles(motion: Motion) -> list[tuple[float, float]]:
     return bounds
 
 
+def default_cache(folder: Path) -> Path:
+    """``folder/.gaitweb-cache`` when the folder is writable, else a user cache keyed by its path."""
+    if os.access(folder, os.W_OK):
+        return folder / CACHE_DIR
+    user = Path(os.environ.get("XDG_CACHE_HOME", Path.home() / ".cache")) / "gaitweb"
+    return user / f"db-{hashlib.sha256(str(folder.resolve()).encode()).hexdigest()[:16]}"
+
+
 def descriptor_scale(descriptors: np.ndarray) -> np.ndarray:
     """Per-feature spread used to standardize descriptor distances (std, floored so that a constant
     feature does not divide by zero)."""
@@ -197,12 +205,14 @@ class GaitDatabase:
         return cls.from_entries(entries, info, reference)
 
     @classmethod
-    def open(cls, folder: str | os.PathLike, *, progress: Callable[[str], None] | None = None) -> GaitDatabase:
-        """The database of the walks under ``folder`` (recursively), from its cache where up to date."""
+    def open(cls, folder: str | os.PathLike, *, cache: str | os.PathLike | None = None,
+             progress: Callable[[str], None] | None = None) -> GaitDatabase:
+        """The database of the walks under ``folder`` (recursively), from its cache where up to date
+        (``cache`` defaults to ``folder/.gaitweb-cache``, or a per-folder user cache if that is read-only)."""
         root = Path(folder)
         if not root.is_dir():
             raise GaitwebError(f"{root}: gait database folder not found")
-        cache = root / CACHE_DIR
+        cache = Path(cache) if cache is not None else default_cache(root)
         index = _read_index(cache)
         reference = reference_skeleton()
         if index.get("skeleton") and not same_topology(_skeleton_from_json(index["skeleton"]), reference):
@@ -211,7 +221,7 @@ class GaitDatabase:
         files, skipped, entries, info = {}, {}, [], []
         (cache / "entries").mkdir(parents=True, exist_ok=True)
         for path in sorted(p for p in root.rglob("*") if p.suffix.lower() in MOTION_SUFFIXES
-                           and CACHE_DIR not in p.parts and p.is_file()):
+                           and CACHE_DIR not in p.relative_to(root).parts and p.is_file()):
             rel = path.relative_to(root).as_posix()
             stat = path.stat()
             old = known.get(rel, {})

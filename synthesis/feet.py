@@ -26,6 +26,7 @@ from .cycle import normalize_quaternions
 HEIGHT_TOL = 0.03
 SPEED_TOL = 0.5
 FADE_S = 0.1
+MAX_PIN_OFFSET = 0.08  # m: larger corrections are not skate clean-up but a wrong contact; left alone
 SIDES = ("left", "right")
 
 
@@ -148,13 +149,30 @@ def _fade(mask: np.ndarray, n_fade: int) -> np.ndarray:
     return np.clip(1.0 - nearest / (n_fade + 1), 0.0, 1.0)
 
 
+def held_while_low(down: np.ndarray, points: np.ndarray, fps: float, height_tol: float = HEIGHT_TOL,
+                   speed_tol: float = SPEED_TOL) -> np.ndarray:
+    """A contact mask extended over the low, not yet swinging frames that follow it: once down, a foot
+    point stays down until it rises or clearly swings (twice ``speed_tol``), so a blended foot that slides
+    before lift-off is held rather than released at floor level."""
+    lingering = (points[:, 1] < np.nanpercentile(points[:, 1], 5) + height_tol) & \
+        (horizontal_speed(points, fps) < 2 * speed_tol)
+    runs, n = label(lingering | down)
+    held = down.copy()
+    for k in range(1, n + 1):
+        frames = np.flatnonzero(runs == k)
+        started = frames[down[frames]]
+        if len(started):
+            held[started[0]:frames[-1] + 1] = True
+    return held
+
+
 def _pin_targets(positions: np.ndarray, motion: Motion, side: str, index: dict,
                  height_tol: float, speed_tol: float) -> tuple[np.ndarray, np.ndarray]:
     """Ankle targets (F, 3) and their weights (F,) for one leg.
 
     A stance is the union of the ankle's and the toe's contact frames (short gaps closed). While only the
     heel is down the ankle is held where it touched down; from the first frame the toe is down the toe is
-    held where it lands (given the held heel). Around a stance the correction offset fades out while the
+    held where it lands (given the held heel) until it rises or swings. Around a stance the correction offset fades out while the
     foot keeps its own velocity, so lift-off and touch-down are not dragged. The vertical stays as blended."""
     F = motion.n_frames
     n_fade = max(1, int(round(FADE_S * motion.fps)))
@@ -162,7 +180,7 @@ def _pin_targets(positions: np.ndarray, motion: Motion, side: str, index: dict,
     toe = index.get((side, "toe"))
     down = {point: contact_mask(positions[:, j], motion.fps, height_tol, speed_tol)
             for point, j in (("ankle", ankle), ("toe", toe)) if j is not None}
-    toe_down = down.get("toe", np.zeros(F, dtype=bool))
+    toe_down = held_while_low(down["toe"], positions[:, toe], motion.fps, height_tol, speed_tol) if toe is not None else np.zeros(F, dtype=bool)
     stance = binary_closing(down["ankle"] | toe_down, structure=np.ones(2 * n_fade + 1), border_value=0)
     stance |= down["ankle"] | toe_down
     anchor = np.full((F, 3), np.nan)
@@ -187,6 +205,8 @@ def _pin_targets(positions: np.ndarray, motion: Motion, side: str, index: dict,
     held = np.flatnonzero(pinned)
     offset = (anchor - positions[:, ankle])[held[np.abs(np.arange(F)[:, None] - held[None]).argmin(axis=1)]]
     offset[:, 1] = 0.0
+    norm = np.linalg.norm(offset, axis=1, keepdims=True)
+    offset *= np.minimum(1.0, MAX_PIN_OFFSET / np.maximum(norm, 1e-12))
     return positions[:, ankle] + weights[:, None] * offset, weights
 
 

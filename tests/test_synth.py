@@ -1,0 +1,209 @@
+"""The synthesis pipeline end to end: query → similar set → blended, looping, planted, personalized BVH."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+import sklearn
+
+from analysis.classifier import DISSIMILAR, SIMILAR
+from analysis.models import CARD_FORMAT, load_model, save_model
+from motion.errors import GaitwebError
+from motion.io import load, save_bvh
+from motion.walker import WalkerParams, generate_walker, with_changes
+from synthesis.database import GaitDatabase
+from synthesis.evaluate import train_pair_model, walker_walks
+from synthesis.feet import foot_skate
+from synthesis.pipeline import K_FALLBACK, output_descriptor, synthesize
+
+
+@pytest.fixture(scope="module")
+def population():
+    """A database of 20 walkers, a pair classifier trained on their perceptual labels, and 4 held-out walkers."""
+    walks, distance_fn = walker_walks(24, seed=11)
+    database = GaitDatabase.from_motions([m for _, m in walks[:20]], ids=[s for s, _ in walks[:20]])
+    distance = distance_fn(database)[:20, :20]
+    model = train_pair_model(database.descriptors, distance, database.ids)
+    return database, model, [m for _, m in walks[20:]]
+
+
+class Says:
+    """A stand-in classifier with a fixed answer, to reach the fallback and dissimilar branches."""
+
+    def __init__(self, label: int):
+        self.label = label
+
+    def predict_similar(self, x, X):
+        n = len(X)
+        return np.full(n, self.label), np.linspace(0.1, 0.4, n) if self.label == DISSIMILAR else np.full(n, 0.9)
+
+
+def test_synthesized_bvh_rereads_loops_and_keeps_feet_planted(population, tmp_path):
+    database, model, held_out = population
+    query_path = tmp_path / "query.bvh"
+    save_bvh(held_out[0], query_path)
+    out = tmp_path / "out.bvh"
+    motion, report = synthesize(query_path, database, model, n_cycles=4, output=out)
+    back = load(out)
+    assert back.is_rotational and back.n_frames == motion.n_frames
+    np.testing.assert_allclose(back.world_positions(), motion.world_positions(), atol=1e-5)
+    # loops: the last pose is the first one carried forward by the walked distance
+    pos = back.world_positions()
+    travel = (pos[-1, 0] - pos[0, 0]) * np.array([1.0, 0.0, 1.0])
+    assert np.linalg.norm(pos[-1] - travel - pos[0], axis=1).max() < 1e-3
+    assert report["quality"]["seam"]["position_m"] < 1e-3
+    # walks straight along +Z
+    pelvis = back.pelvis_trajectory()
+    assert pelvis[-1, 2] - pelvis[0, 2] > 4 * 0.9 and abs(pelvis[-1, 0] - pelvis[0, 0]) < 0.02
+    assert foot_skate(back)["max_m"] < 0.01
+    assert report["quality"]["foot_skate"]["contacts"] >= 6
+
+
+def test_report_holds_selection_weights_timings_and_quality(population, tmp_path):
+    database, model, held_out = population
+    reports = [synthesize(q, database, model, output=tmp_path / "o.bvh")[1] for q in held_out]
+    modes = [r["mode"] for r in reports]
+    assert set(modes) <= {"similar", "fallback_nearest"} and "similar" in modes
+    report = reports[modes.index("similar")]
+    assert not report["fallback_used"] and report["database"]["similar"] >= len(report["blend"])
+    weights = [b["weight"] for b in report["blend"]]
+    assert sum(weights) == pytest.approx(1.0)
+    distances = [b["distance"] for b in report["blend"]]
+    assert distances == sorted(distances) and weights == sorted(weights, reverse=True)
+    assert all(b["probability_similar"] >= 0.5 for b in report["blend"])
+    for stage in ("read", "filter", "cycles", "descriptor", "classify", "blend", "retarget", "plant_and_loop", "write"):
+        assert report["timings_s"][stage] >= 0
+    q = report["quality"]
+    assert q["descriptor_distance_to_query"] < q["median_database_distance"]
+    assert q["jerk_m_s3"]["output"] > 0 and q["jerk_m_s3"]["query"] > 0
+    json.dumps(report)
+
+
+def test_output_descriptor_is_nearer_the_query_than_the_median_gait(population):
+    database, model, held_out = population
+    for query in held_out:
+        motion, report = synthesize(query, database, model, quality=False)
+        x = output_descriptor(motion)
+        from synthesis.database import descriptor_distances
+
+        d_out = descriptor_distances(np.asarray(report["query"]["descriptor"]), x[None], database.scale)[0]
+        assert d_out < np.median(database.distances(np.asarray(report["query"]["descriptor"])))
+
+
+def test_fallback_to_nearest_when_nothing_is_similar(population):
+    database, _, held_out = population
+    _, report = synthesize(held_out[0], database, Says(DISSIMILAR), quality=False)
+    assert report["mode"] == "fallback_nearest" and report["fallback_used"]
+    assert len(report["blend"]) == K_FALLBACK
+    nearest = np.sort(database.distances(np.asarray(report["query"]["descriptor"])))[:K_FALLBACK]
+    np.testing.assert_allclose([b["distance"] for b in report["blend"]], nearest)
+
+
+def test_dissimilar_gives_the_walk_the_classifier_is_surest_about(population):
+    database, model, held_out = population
+    _, report = synthesize(held_out[0], database, model, dissimilar=True)
+    assert report["mode"] == "most_dissimilar" and len(report["blend"]) == 1
+    chosen = report["blend"][0]
+    _, probabilities = model.predict_similar(np.asarray(report["query"]["descriptor"]), database.descriptors)
+    assert chosen["probability_similar"] == pytest.approx(probabilities.min())
+    q = report["quality"]
+    assert q["descriptor_distance_to_query"] > q["nearest_database_distance"]
+
+
+def test_output_takes_the_capture_proportions(population):
+    database, model, _ = population
+    tall = with_changes(WalkerParams.random(501), height_m=1.98)
+    query = generate_walker(tall, duration_s=5.0)
+    motion, report = synthesize(query, database, model, quality=False)
+    assert motion.skeleton.leg_length() == pytest.approx(query.skeleton.leg_length(), rel=0.03)
+    assert report["proportions"]["source"] == "capture bone lengths"
+
+
+def test_given_skeleton_is_used(population, tmp_path):
+    database, model, held_out = population
+    small = generate_walker(with_changes(WalkerParams.random(77), height_m=1.5), duration_s=1.0)
+    motion, report = synthesize(held_out[0], database, model, skeleton=small.skeleton, quality=False)
+    np.testing.assert_allclose(motion.skeleton.offsets[1:], small.skeleton.offsets[1:])
+    assert report["proportions"]["source"] == "given skeleton"
+
+
+def test_bad_input_raises_gaitweb_errors(population, tmp_path):
+    database, model, held_out = population
+    with pytest.raises(GaitwebError, match="cycles"):
+        synthesize(held_out[0], database, model, n_cycles=0)
+    standing = generate_walker(3, duration_s=4.0)
+    still = standing.copy(root_positions=np.repeat(standing.root_positions[:1], standing.n_frames, axis=0),
+                          rotations=np.repeat(standing.rotations[:1], standing.n_frames, axis=0))
+    with pytest.raises(GaitwebError):
+        synthesize(still, database, model)
+
+
+def test_database_cache_is_reused_and_rebuilt_when_a_file_changes(tmp_path):
+    folder = tmp_path / "walks"
+    folder.mkdir()
+    for seed in (1, 2, 3):
+        save_bvh(generate_walker(seed, duration_s=4.0), folder / f"w{seed}.bvh")
+    (folder / "broken.bvh").write_text("HIERARCHY\nROOT Hips\n{\n")
+    seen: list[str] = []
+    first = GaitDatabase.open(folder, progress=seen.append)
+    assert sorted(seen) == ["broken.bvh", "w1.bvh", "w2.bvh", "w3.bvh"]
+    assert len(first) == 3 and "broken.bvh" in first.skipped
+    seen.clear()
+    again = GaitDatabase.open(folder, progress=seen.append)
+    assert seen == []
+    np.testing.assert_array_equal(again.descriptors, first.descriptors)
+    save_bvh(generate_walker(9, duration_s=4.0), folder / "w2.bvh")
+    changed = GaitDatabase.open(folder, progress=seen.append)
+    assert seen == ["w2.bvh"]
+    k = changed.ids.index("w2.bvh")
+    assert not np.allclose(changed.descriptors[k], first.descriptors[k])
+    np.testing.assert_array_equal(changed.descriptors[changed.ids.index("w1.bvh")],
+                                  first.descriptors[first.ids.index("w1.bvh")])
+
+
+def test_database_of_real_mocap_is_cached_outside_a_read_only_folder(shared_data, tmp_path):
+    folder = shared_data / "mocap" / "cmu_mb_bvh_01-09"
+    database = GaitDatabase.open(folder, cache=tmp_path / "cache")
+    assert len(database) >= 8
+    assert not (folder / ".gaitweb-cache").exists() or (folder / ".gaitweb-cache").is_dir()
+    assert database.rotations.shape[2] == database.skeleton.n_joints
+
+
+def test_empty_database_folder_is_an_error(tmp_path):
+    with pytest.raises(GaitwebError, match="no usable walk"):
+        GaitDatabase.open(tmp_path)
+
+
+def gaitweb(*args: str) -> subprocess.CompletedProcess:
+    return subprocess.run([sys.executable, "-c", "from study.cli import main; main()", *args],
+                          capture_output=True, text=True, timeout=300)
+
+
+def test_cli_synthesize_writes_bvh_and_report(population, tmp_path):
+    database, model, held_out = population
+    walks = tmp_path / "db"
+    walks.mkdir()
+    for k, seed in enumerate(range(40, 52)):
+        save_bvh(generate_walker(seed, duration_s=4.0), walks / f"w{k:02d}.bvh")
+    model_dir = save_model(tmp_path / "model", model.classifier, model.settings, model.gait_ids, model.table,
+                           {"card_format": CARD_FORMAT, "versions": {"scikit-learn": sklearn.__version__}})
+    assert load_model(model_dir).predict_similar(database.descriptors[0], database.descriptors)[0][0] == SIMILAR
+    query = tmp_path / "q.bvh"
+    save_bvh(held_out[0], query)
+    out, report = tmp_path / "out.bvh", tmp_path / "r.json"
+    done = gaitweb("synthesize", str(query), "--database", str(walks), "--model", str(model_dir), "-o", str(out),
+                   "--cycles", "3", "--report", str(report))
+    assert done.returncode == 0, done.stderr
+    assert load(out).n_frames > 100
+    assert json.loads(report.read_text())["cycle"]["n_cycles"] == 3
+    bad = tmp_path / "bad.bvh"
+    bad.write_text("not a motion file\n")
+    failed = gaitweb("synthesize", str(bad), "--database", str(walks), "--model", str(model_dir), "-o",
+                     str(tmp_path / "x.bvh"))
+    assert failed.returncode == 2
+    assert failed.stderr.startswith("gaitweb: error:") and len(failed.stderr.strip().splitlines()) == 1
+    assert not (tmp_path / "x.bvh").exists()
