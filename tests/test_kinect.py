@@ -144,6 +144,15 @@ def test_andersson_has_no_timestamps_and_gets_30hz_with_a_warning(shared_data):
     assert np.allclose(joint(m, "Head")[0], [float(v) for v in head.split(";")[1:]])
 
 
+def test_andersson_truncated_last_frame_is_dropped_with_a_warning(shared_data, tmp_path):
+    lines = (shared_data / KINECT / "andersson_kinectgait/Person001/1.txt").read_text().splitlines()
+    cut = tmp_path / "cut.txt"
+    cut.write_text("\n".join(lines[: 20 * 100 + 7]))
+    m = read_kinect(cut, clean=False, walker_frame=False)[0]
+    assert m.n_frames == 100
+    assert any("line 2001" in w and "incomplete" in w for w in m.warnings)
+
+
 def test_gaitkinect_time_gaps_split_segments(shared_data):
     path = shared_data / KINECT / "gaitkinect_ranbernstein/miky/alon_multi_left.skl"
     table = pd.read_csv(path, sep="\t")
@@ -426,6 +435,7 @@ HEADER = "Time_ms,SpineBase_X,SpineBase_Y,SpineBase_Z,HipLeft_X,HipLeft_Y,HipLef
      r":1: header: joint 'KneeLeft' has no Z column"),
     ("Head;1;2;3\nNeck;1;2\n", r":2: expected Joint;x;y;z"),
     ("Head;1;2;3\nNeck;1;2;x\n", r":2: joint 'Neck': 'x'"),
+    ("Head;1;2;3\nNeck;1;2;3\nHead;1;2;3\nSpine;1;2;3\nHead;1;2;3\nNeck;1;2;3\n", r":3: frame 2 lists the joints"),
     ('{"frames": [{"joints": {"Head": [1, 2]}}]}', r"frames\[0\]\.joints\.Head"),
     ('{"frames": [', "invalid JSON"),
     (f"{HEADER}\n33,1,2,3,1,2,3\n0,1,2,3,1,2,3\n", r":3: time column 'Time_ms' goes backwards"),

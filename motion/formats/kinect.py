@@ -28,6 +28,7 @@ interpolated, longer ones split the recording, and pieces shorter than 0.5 s cut
 from __future__ import annotations
 
 import csv
+import io
 import json
 import re
 import warnings
@@ -36,6 +37,7 @@ from os import PathLike
 from pathlib import Path
 
 import numpy as np
+import pandas as pd
 from numpy.lib.stride_tricks import sliding_window_view
 from scipy.interpolate import interp1d
 
@@ -238,48 +240,70 @@ def _parse_wide(text: str, path) -> _Raw:
     if not columns.joints:
         raise MotionFormatError("no joint columns found in the header (expected <Joint>_X, <Joint>_Y, "
                                 "<Joint>_Z)", path, header_no)
-    rows, numbers = [], []
-    for n, line in lines[1:]:
-        row = _split(line, delimiter)
-        if len(row) == len(cells) + 1 and row[-1] == "":
-            row = row[:-1]
-        if len(row) != len(cells):
-            raise MotionFormatError(f"row has {len(row)} cells but the header has {len(cells)}", path, n)
-        rows.append(row)
-        numbers.append(n)
-    if not rows:
+    body = lines[1:]
+    if not body:
         raise MotionFormatError("the table has a header but no frames", path, header_no)
+    numbers = [n for n, _ in body]
     names = sorted(columns.joints)
-    used = [c for j in names for c in columns.joints[j]]
-    values = _numeric(rows, numbers, used, cells, path).reshape(len(rows), len(names), 3)
+    state_cols = [columns.states.get(j) for j in names]
+    floor_cols = [columns.floor[c] for c in "ABCD"] if len(columns.floor) == 4 else []
+    time_cols = [] if columns.time is None else [columns.time]
+    coords = [c for j in names for c in columns.joints[j]]
+    states_present = [c for c in state_cols if c is not None]
+    needed = coords + states_present + time_cols + floor_cols
+    table = _table_values(body, cells, delimiter, needed, path)
+    values = table[:, : len(coords)].reshape(len(body), len(names), 3)
     tracking = None
-    if columns.states:
-        state_cols = [columns.states.get(j) for j in names]
-        present = [c for c in state_cols if c is not None]
-        states = _numeric(rows, numbers, present, cells, path)
-        tracking = np.full((len(rows), len(names)), TRACKED, dtype=np.int8)
-        k = 0
-        for j, c in enumerate(state_cols):
-            if c is not None:
-                column = states[:, k]
-                bad = ~np.isin(column, (0, 1, 2))
-                if bad.any():
-                    r = int(np.flatnonzero(bad)[0])
-                    raise MotionFormatError(f"column {cells[c]!r}: tracking state must be 0, 1 or 2, got "
-                                            f"{rows[r][c]!r}", path, numbers[r])
-                tracking[:, j] = column.astype(np.int8)
-                k += 1
+    if states_present:
+        states = table[:, len(coords): len(coords) + len(states_present)]
+        tracking = np.full((len(body), len(names)), TRACKED, dtype=np.int8)
+        for k, (j, c) in enumerate((j, c) for j, c in enumerate(state_cols) if c is not None):
+            bad = ~np.isin(states[:, k], (0, 1, 2))
+            if bad.any():
+                r = int(np.flatnonzero(bad)[0])
+                raise MotionFormatError(f"column {cells[c]!r}: tracking state must be 0, 1 or 2, got "
+                                        f"{states[r, k]:g}", path, numbers[r])
+            tracking[:, j] = states[:, k].astype(np.int8)
     times = None
     meta: dict = {"line_numbers": (numbers[0], numbers[-1])}
-    if columns.time is not None:
-        raw_times = _numeric(rows, numbers, [columns.time], cells, path)[:, 0]
-        times = _seconds(raw_times, columns.time_name or "", numbers, path, meta)
-    if len(columns.floor) == 4:
-        plane = _numeric(rows[:1], numbers[:1], [columns.floor[c] for c in "ABCD"], cells, path)[0]
-        meta["sensor_floor_plane"] = plane.tolist()
+    offset = len(coords) + len(states_present)
+    if time_cols:
+        times = _seconds(table[:, offset], columns.time_name or "", numbers, path, meta)
+    if floor_cols:
+        meta["sensor_floor_plane"] = table[0, offset + len(time_cols):].tolist()
     if columns.ignored:
         meta["ignored_columns"] = columns.ignored
     return _Raw(names, values, tracking, times, "wide", meta=meta)
+
+
+def _table_values(body: list[tuple[int, str]], header: list[str], delimiter: str, needed: list[int],
+                  path) -> np.ndarray:
+    """Float table (rows, ``needed`` columns): pandas' C parser for a well-formed table; otherwise the
+    rows are split and converted cell by cell, which names the offending line and column."""
+    if delimiter != " " and not any('"' in line for _, line in body):
+        expected = len(header) - 1
+        lines = [line[: len(line.rstrip()) - 1] if line.count(delimiter) == expected + 1
+                 and line.rstrip().endswith(delimiter) else line for _, line in body]
+        if all(line.count(delimiter) == expected for line in lines):
+            try:
+                frame = pd.read_csv(io.StringIO("\n".join(lines)), sep=delimiter, header=None, usecols=needed,
+                                    dtype=np.float64, skipinitialspace=True, keep_default_na=False,
+                                    na_values=["", "nan", "NaN"])
+            except (ValueError, pd.errors.ParserError):
+                frame = None
+            if frame is not None and len(frame) == len(body):
+                table = frame[needed].to_numpy(dtype=np.float64)
+                if not np.isinf(table).any():
+                    return table
+    rows = []
+    for n, line in body:
+        row = _split(line, delimiter)
+        if len(row) == len(header) + 1 and row[-1] == "":
+            row = row[:-1]
+        if len(row) != len(header):
+            raise MotionFormatError(f"row has {len(row)} cells but the header has {len(header)}", path, n)
+        rows.append(row)
+    return _numeric(rows, [n for n, _ in body], needed, header, path)
 
 
 def _numeric(rows: list[list[str]], numbers: list[int], cols: list[int], header: list[str], path) -> np.ndarray:
@@ -340,6 +364,9 @@ def _long_fields(line: str) -> list[str] | None:
 
 def _parse_long(text: str, path) -> _Raw:
     lines = _numbered_lines(text)
+    fast = _parse_long_regular(lines)
+    if fast is not None:
+        return fast
     first = _long_fields(lines[0][1])[0]
     frames: list[dict[str, list[str]]] = []
     starts: list[int] = []
@@ -381,6 +408,40 @@ def _parse_long(text: str, path) -> _Raw:
             raise MotionFormatError("tracking states (fifth field) must be 0, 1 or 2", path)
     return _Raw(names, values, tracking, None, "long", meta={"line_numbers": (starts[0], lines[-1][0])},
                 warnings=warnings)
+
+
+def _parse_long_regular(lines: list[tuple[int, str]]) -> _Raw | None:
+    """Vectorized reading of a long text whose every frame lists the same joints in the same order (all
+    real files); None for anything else, which the line-by-line reader then reports precisely."""
+    split = [line.split(";") for _, line in lines]
+    widths = {len(f) for f in split}
+    if len(widths) != 1 or not widths <= {4, 5}:
+        return None
+    labels = np.array([f[0].strip() for f in split])
+    try:
+        numbers = np.array([f[1:] for f in split], dtype=np.float64)
+    except ValueError:
+        return None
+    starts = np.flatnonzero(labels == labels[0])
+    per_frame = int(starts[1] - starts[0]) if len(starts) > 1 else len(labels)
+    complete = len(labels) // per_frame
+    joint_names = labels[:per_frame]
+    if (not np.isfinite(numbers).all() or len(set(joint_names)) != per_frame
+            or not (labels[: complete * per_frame].reshape(complete, per_frame) == joint_names).all()
+            or not (labels[complete * per_frame:] == joint_names[: len(labels) - complete * per_frame]).all()):
+        return None
+    warnings = []
+    if len(labels) > complete * per_frame:
+        warnings.append(f"the last frame (line {lines[complete * per_frame][0]}) is incomplete and was dropped")
+    frames = numbers[: complete * per_frame].reshape(complete, per_frame, -1)
+    order = np.argsort(joint_names, kind="stable")
+    tracking = None
+    if frames.shape[2] == 4:
+        if not np.isin(frames[..., 3], (0, 1, 2)).all():
+            return None
+        tracking = frames[:, order, 3].astype(np.int8)
+    return _Raw([str(n) for n in joint_names[order]], frames[:, order, :3], tracking, None, "long",
+                meta={"line_numbers": (lines[0][0], lines[-1][0])}, warnings=warnings)
 
 
 # ----------------------------------------------------------------------------- JSON
