@@ -21,7 +21,7 @@ Cleaning (``clean=True``) reports in ``warnings`` and ``meta["flags"]``, and cut
 (``zero_joints``, set NaN / not tracked), a tracked body that switches to someone else (``body_switch``:
 the pelvis jumping farther than a person can move in one frame, or the torso length changing by more than
 25 %), and legs leaving the view (``legs_out_of_view``: knee/ankle/foot outside the sensor's field of view,
-frozen, or with a bone length far from the recording's median). Bad stretches up to ``max_gap_s`` are
+not tracked or long inferred, frozen, or with a bone length far from the recording's median). Bad stretches up to ``max_gap_s`` are
 interpolated, longer ones split the recording, and pieces shorter than 0.5 s cut from it are dropped.
 """
 
@@ -44,7 +44,7 @@ from scipy.interpolate import interp1d
 from ..errors import GaitwebError, MotionFormatError
 from ..filters import fill_gaps, true_runs
 from ..frames import to_walker_frame
-from ..motion import NOT_TRACKED, TRACKED, Motion
+from ..motion import INFERRED, NOT_TRACKED, TRACKED, Motion
 from ..names import CANONICAL_JOINTS, canonical_name, normalize
 from ..skeleton import Skeleton
 
@@ -57,7 +57,6 @@ MAX_BODY_SPEED = 6.0  # m/s; a pelvis moving faster between two frames is anothe
 MIN_JUMP_M = 0.4
 TORSO_CHANGE = 0.25
 LEG_BONE_TOLERANCE = 0.4
-FOV_MARGIN_DEG = 0.0
 MAX_FLOOR_RMS = 0.04  # m
 MIN_PELVIS_HEIGHT, MAX_PELVIS_HEIGHT = 0.5, 1.4  # m above the floor fitted to the foot joints
 
@@ -628,9 +627,10 @@ def detect_body_switches(motion: Motion) -> list[tuple[int, str]]:
     return sorted(switches.items())
 
 
-def detect_leg_dropout(motion: Motion, sensor: str | None) -> np.ndarray:
+def detect_leg_dropout(motion: Motion, sensor: str | None, max_inferred_s: float = 0.5) -> np.ndarray:
     """(F, J) mask of leg joints (knee, ankle, foot) that cannot be trusted: outside the sensor's field of
-    view (camera space), frozen for 3+ frames, or with a bone length 40 % off the recording's median."""
+    view (camera space), not tracked, inferred for longer than ``max_inferred_s``, frozen for 3+ frames,
+    or with a bone length 40 % off the recording's median."""
     sk = motion.skeleton
     pos = motion.positions
     bad = np.zeros(pos.shape[:2], bool)
@@ -643,8 +643,13 @@ def detect_leg_dropout(motion: Motion, sensor: str | None) -> np.ndarray:
         with np.errstate(invalid="ignore", divide="ignore"):
             horizontal = np.degrees(np.abs(np.arctan2(leg_pos[..., 0], leg_pos[..., 2])))
             vertical = np.degrees(np.abs(np.arctan2(leg_pos[..., 1], leg_pos[..., 2])))
-        bad[:, legs] |= (horizontal > spec.horizontal_fov / 2 - FOV_MARGIN_DEG)
-        bad[:, legs] |= (vertical > spec.vertical_fov / 2 - FOV_MARGIN_DEG)
+        bad[:, legs] |= (horizontal > spec.horizontal_fov / 2) | (vertical > spec.vertical_fov / 2)
+    if motion.tracking is not None:
+        bad[:, legs] |= motion.tracking[:, legs] == NOT_TRACKED
+        longest = max_inferred_s * motion.fps
+        for j in legs:
+            for a, b in true_runs(motion.tracking[:, j] == INFERRED):
+                bad[a:b, j] |= b - a > longest
     same = (np.abs(np.diff(leg_pos, axis=0)) < 1e-7).all(axis=2)  # frame f+1 equals frame f
     triple = same[1:] & same[:-1]  # frames f, f+1, f+2 identical
     frozen = np.zeros(leg_pos.shape[:2], bool)
