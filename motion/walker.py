@@ -289,7 +289,7 @@ _KNEE_SOFTNESS_M = 0.012    # the pelvis rides this much below straight-leg heig
 _MIN_KNEE_DEG = 4.0         # a planted leg never straightens beyond this knee flexion
 
 
-def _foot_points(params: WalkerParams, motion: Motion) -> np.ndarray:
+def foot_points(params: WalkerParams, motion: Motion) -> np.ndarray:
     """World heel and ball positions (F, 2 feet, 2 points, 3) of a walker motion."""
     pos, glob = motion.world_positions(), motion.global_rotation_matrices()
     heel = _heel_offset(params)
@@ -333,7 +333,7 @@ def _solve_root(params: WalkerParams, rot: np.ndarray, skeleton: Skeleton, fps: 
     """Root path (F, 3): height from the supporting feet (lowest point of each on the floor), horizontal
     velocity cancelling the velocity of the supporting feet's contact points."""
     rel = Motion(skeleton, fps, rotations=rot, root_positions=np.zeros((len(rot), 3)))
-    points = _foot_points(params, rel)                                   # (F, 2, 2, 3)
+    points = foot_points(params, rel)                                   # (F, 2, 2, 3)
     low = points[..., 1].min(axis=2)                                     # (F, 2)
     height = -(low - _height_slack(leg_phase, params.stance_fraction)).max(axis=1) - _KNEE_SOFTNESS_M
     contact = _contact_velocity(points, fps)
@@ -356,7 +356,7 @@ def _foot_targets(params: WalkerParams, motion: Motion, leg_phase: np.ndarray) -
     touched down and on the floor; in swing the foot is kept above the floor and the stance correction
     is eased out over 0.2 s."""
     fps, n = motion.fps, motion.n_frames
-    points = _foot_points(params, motion)
+    points = foot_points(params, motion)
     low = points[..., 1].min(axis=2)
     velocity = _contact_velocity(points, fps)
     stance = leg_phase < params.stance_fraction
@@ -524,7 +524,7 @@ def foot_contacts(params: WalkerParams, motion: Motion) -> list[tuple[str, str, 
     """Touch-downs (heel strikes) and lift-offs (toe-offs) of a walker motion as (foot, kind, time_s),
     read from its feet: a foot is in contact while its heel or ball is within 2 mm of the floor. Times
     are interpolated between frames on the foot's height; contacts cut by the clip ends are left out."""
-    points = _foot_points(params, motion)
+    points = foot_points(params, motion)
     events = []
     for f, foot in enumerate(("left", "right")):
         height = points[:, f, :, 1].min(axis=1) - _CONTACT_M
