@@ -137,10 +137,14 @@ def import_participants(db: Session, study: Study, text: str, source: str, base:
         if problems:
             errors.extend(f"line {line}: {p}" for p in problems)
             continue
+        try:
+            new.append(_participant(study, row, base))
+        except GaitwebError as err:  # the renderer's avatar rules
+            errors.append(f"line {line}: {err}")
+            continue
         seen.add(row["code"])
         if row.get("platform_id"):
             platform_ids.add(row["platform_id"])
-        new.append(_participant(study, row, base, line, source))
     if errors:
         raise ParticipantImportError(source, errors)
     if not new:
@@ -175,14 +179,14 @@ def _resolve(path: str, base: Path | None) -> Path:
     return candidate if candidate.is_absolute() or base is None else base / candidate
 
 
-def _participant(study: Study, row: dict, base: Path | None, line: int, source: str) -> Participant:
+def _participant(study: Study, row: dict, base: Path | None) -> Participant:
     gender = row["gender"].lower()
     if row.get("glb"):
         avatar = {"glb": str(_resolve(row["glb"], base).resolve())}
     else:
         attributes = {c: row[f"avatar_{c}"] for c in AVATAR_COLUMNS if row.get(f"avatar_{c}")}
         attributes["gender"] = gender if gender in ("female", "male") else "neutral"
-        avatar = pipeline.check_avatar(attributes, f"{source}: line {line}")
+        avatar = pipeline.check_avatar(attributes)
     return Participant(study_id=study.id, code=row["code"], gender=gender,
                        age=int(row["age"]) if row.get("age") else None,
                        platform_id=row.get("platform_id") or None, avatar=avatar)

@@ -27,14 +27,11 @@ class UnusableRecording(GaitwebError):
     """A participant's walk cannot be used for stimuli (unreadable, too short, no gait cycles)."""
 
 
-def check_avatar(attributes: Mapping[str, object], where: str) -> dict:
-    """Validated avatar attributes (renderer's rules), as a plain dict for the database."""
+def check_avatar(attributes: Mapping[str, object]) -> dict:
+    """Avatar attributes validated by the renderer's rules, as a plain dict for the database."""
     from renderer.avatar import AvatarAttributes
 
-    try:
-        parsed = AvatarAttributes.from_mapping(dict(attributes))
-    except GaitwebError as err:
-        raise GaitwebError(f"{where}: {err}") from None
+    parsed = AvatarAttributes.from_mapping(dict(attributes))
     return {k: v for k, v in vars(parsed).items() if v not in ("", None)}
 
 

@@ -1,0 +1,267 @@
+"""The researcher's side through the web pages: studies, participant import with a report naming every
+bad row, walk upload with preview and refusal (real recordings), exclusion, background stimulus jobs
+(resumable), invitations, recruitment-platform entry, progress and exports."""
+
+from __future__ import annotations
+
+import csv
+import io
+import time
+from datetime import UTC, datetime, timedelta
+from pathlib import Path
+
+import pytest
+from sqlalchemy import func, select
+from study_support import build_study, csrf_of, enter, fake_renderer, make_config
+
+from analysis.gaitweb import GaitWeb
+from study import create_app, db, jobs, operations
+from study.models import Job, Participant, Response, Study, Trial
+
+CMU = "mocap/cmu_mb_bvh_01-09"
+
+
+@pytest.fixture
+def app(tmp_path):
+    return create_app(make_config(tmp_path))
+
+
+@pytest.fixture
+def client(app):
+    client = app.test_client()
+    with app.app_context():
+        operations.create_admin(db.session(), "alice", "correct horse battery")
+    token = csrf_of(client.get("/r/login").text)
+    client.post("/r/login", data={"username": "alice", "password": "correct horse battery", "csrf_token": token})
+    return client
+
+
+def token_of(client, path: str = "/r/") -> str:
+    return csrf_of(client.get(path).text)
+
+
+def new_study(client, **fields) -> int:
+    response = client.post("/r/studies", data={"name": "pilot", "seed": "4", "csrf_token": token_of(client), **fields})
+    assert response.status_code == 302, response.text
+    return int(response.headers["Location"].rsplit("/", 1)[1])
+
+
+def upload(client, study_id: int, url: str, files: dict):
+    token = token_of(client, f"/r/studies/{study_id}")
+    data = {"csrf_token": token, **{k: (io.BytesIO(Path(p).read_bytes()), Path(p).name) for k, p in files.items()}}
+    return client.post(url, data=data, content_type="multipart/form-data")
+
+
+def participants(app) -> dict[str, Participant]:
+    with app.app_context():
+        return {p.code: p for p in db.session().scalars(select(Participant))}
+
+
+def test_create_study_and_bad_settings_name_the_field(app, client):
+    study_id = new_study(client, n_2afc_pairs="6", same_gender="on", catch_trials="1")
+    with app.app_context():
+        study = db.session().get(Study, study_id)
+        assert (study.seed, study.n_2afc_pairs, study.catch_trials, study.same_gender) == (4, 6, 1, True)
+    bad = client.post("/r/studies", data={"name": "other", "seed": "abc", "csrf_token": token_of(client)})
+    assert bad.status_code == 400 and "seed: &#39;abc&#39; is not a whole number" in bad.text
+    again = client.post("/r/studies", data={"name": "pilot", "csrf_token": token_of(client)})
+    assert again.status_code == 400 and "exists" in again.text
+
+
+def test_import_reports_every_bad_row_and_stores_nothing(app, client, tmp_path):
+    study_id = new_study(client)
+    bad = tmp_path / "people.csv"
+    bad.write_text("code,gender,age,avatar_height,avatar_top\nP1,female,34,1.62,#ff0000\nP2,robot,30,,\n"
+                   "P1,male,40,,\nP4,male,old,,\nP5,female,22,3.5,\n")
+    response = upload(client, study_id, f"/r/studies/{study_id}/participants", {"csv": bad})
+    assert response.status_code == 400
+    for expected in ("line 3: gender &#39;robot&#39;", "line 4: code &#39;P1&#39; appears twice",
+                     "line 5: age &#39;old&#39;", "line 6: avatar attribute height=3.5"):
+        assert expected in response.text
+    assert participants(app) == {}
+
+
+def test_import_with_avatar_attributes_and_a_glb(app, client, tmp_path, shared_data):
+    study_id = new_study(client)
+    good = tmp_path / "people.csv"
+    glb = shared_data / "avatars" / "CesiumMan.glb"
+    good.write_text(f"code,gender,age,platform_id,glb,avatar_height\nP1,female,34,PRO-1,,1.62\nP2,male,30,,{glb},\n")
+    assert upload(client, study_id, f"/r/studies/{study_id}/participants", {"csv": good}).status_code == 302
+    people = participants(app)
+    assert people["P1"].avatar == {"height": 1.62, "build": 0.5, "gender": "female", "skin": "#d8a98a",
+                                   "hair": "#3b2a20", "top": "#4a6fa5", "bottom": "#2e3440", "shoes": "#1e1e1e"}
+    assert people["P1"].platform_id == "PRO-1" and people["P2"].avatar == {"glb": str(glb)}
+
+
+def test_walk_upload_previews_real_recordings_and_refuses_unusable_ones(app, client, tmp_path, shared_data):
+    study_id = new_study(client)
+    people = tmp_path / "people.csv"
+    people.write_text("code,gender\nS07,male\nS16,male\nK1,male\nBAD,male\n")
+    upload(client, study_id, f"/r/studies/{study_id}/participants", {"csv": people})
+    ids = {code: p.id for code, p in participants(app).items()}
+    walk = f"/r/studies/{study_id}/participants/{{}}/walk"
+    bvh = upload(client, study_id, walk.format(ids["S07"]), {"walk": shared_data / CMU / "07_01.bvh"})
+    assert bvh.status_code == 200 and "Accepted: 2 gait cycles" in bvh.text and "T-pose" in bvh.text
+    amc = upload(client, study_id, walk.format(ids["S16"]),
+                 {"walk": shared_data / "mocap/cmu_asfamc/S16/16_15.amc", "asf": shared_data / "mocap/cmu_asfamc/S16/16.asf"})
+    assert amc.status_code == 200 and "Accepted: 4 gait cycles" in amc.text
+    kinect = upload(client, study_id, walk.format(ids["K1"]),
+                    {"walk": shared_data / "kinect/andersson_kinectgait/Person001/1.txt"})
+    assert kinect.status_code == 200 and "Accepted:" in kinect.text
+    rest = upload(client, study_id, walk.format(ids["BAD"]), {"walk": shared_data / "edge/deep-motion-editing/rest.bvh"})
+    assert rest.status_code == 400 and "Refused" in rest.text and "too few" in rest.text
+    junk = tmp_path / "junk.bvh"
+    junk.write_text("HIERARCHY\nROOT Hips\n{\n")
+    refused = upload(client, study_id, walk.format(ids["BAD"]), {"walk": junk})
+    assert refused.status_code == 400 and "junk.bvh" in refused.text
+    stored = participants(app)
+    assert stored["S07"].walk_report["cycles"] == 2 and Path(stored["S07"].walk_path).is_file()
+    assert stored["S16"].walk_report["asf"].endswith("16.asf")
+    assert stored["BAD"].walk_path is None and stored["BAD"].walk_report is None
+
+
+def wait_for_job(client, job_id: int) -> dict:
+    for _ in range(200):
+        state = client.get(f"/api/jobs/{job_id}").json
+        if state["status"] in ("done", "failed"):
+            return state
+        time.sleep(0.05)
+    raise AssertionError("job did not finish")
+
+
+def test_exclusion_plan_and_background_stimuli_job(app, client):
+    study_id = new_study(client, n_2afc_pairs="2")
+    with app.app_context():
+        s = db.session()
+        study = s.get(Study, study_id)
+        operations.import_participants(s, study, "code,gender\nA,female\nB,female\nC,female\nD,female\n", "p.csv")
+        for person in study.participants:
+            person.walk_path, person.walk_hash = f"/walks/{person.code}.bvh", f"hash-{person.code}"
+        s.commit()
+        d = next(p for p in study.participants if p.code == "D")
+    token = token_of(client, f"/r/studies/{study_id}")
+    client.post(f"/r/studies/{study_id}/participants/{d.id}/exclude", data={"reason": "too noisy", "csrf_token": token})
+    assert client.post(f"/r/studies/{study_id}/stimuli", data={"csrf_token": token}).status_code == 302
+    with app.app_context():
+        job_id = db.session().scalar(select(Job.id).where(Job.study_id == study_id))
+    state = wait_for_job(client, job_id)
+    assert state == {"id": job_id, "status": "done", "done": 12, "total": 12, "message": ""}  # 3 × (2 + 2)
+    with app.app_context():
+        s = db.session()
+        trials = s.scalars(select(Trial)).all()
+        assert all(t.video_key and jobs.video_path(app, t.video_key).is_file() for t in trials)
+        assert d.id not in {t.participant_id for t in trials} | {t.other_id for t in trials}
+    page = client.get(f"/r/studies/{study_id}")
+    assert "excluded (too noisy)" in page.text and 'data-status="done"' in page.text
+
+
+def test_a_stopped_job_resumes_and_renders_only_what_is_missing(tmp_path):
+    calls = []
+
+    def counting(spec, out, context):
+        calls.append(spec)
+        fake_renderer(spec, out, context)
+
+    app = create_app(make_config(tmp_path, STIMULUS_RENDERER=counting))
+    build_study(app, [("A", "female"), ("B", "female"), ("C", "female")], n_2afc_pairs=1)
+    made = len(calls)
+    with app.app_context():
+        s = db.session()
+        keys = sorted({t.video_key for t in s.scalars(select(Trial))})
+        assert made == len(keys)  # identical pairs are rendered once (content-addressed)
+        for key in keys[:2]:
+            jobs.video_path(app, key).unlink()  # the crash lost two videos
+        study = s.scalar(select(Study))
+        job = jobs.create_stimuli_job(s, study)
+        job.status, job.heartbeat_at = "running", datetime.now(UTC) - timedelta(hours=1)  # its runner died
+        s.commit()
+        job_id = job.id
+    for thread in jobs.resume_stale(app):
+        thread.join()
+    assert len(calls) == made + 2
+    with app.app_context():
+        assert db.session().get(Job, job_id).status == "done"
+
+
+def test_a_failing_render_reaches_the_job_message(tmp_path):
+    def broken(spec, out, context):
+        raise RuntimeError("renderer exploded")
+
+    app = create_app(make_config(tmp_path, STIMULUS_RENDERER=broken))
+    build_study(app, [("A", "female"), ("B", "female")], n_2afc_pairs=0)
+    with app.app_context():
+        job = db.session().scalar(select(Job))
+        assert job.status == "failed" and "renderer exploded" in job.message
+
+
+def test_invitations_download_and_reissue(app, client):
+    study_id, first = build_study(app, [("A", "female"), ("B", "female")], n_2afc_pairs=0)
+    token = token_of(client, f"/r/studies/{study_id}")
+    response = client.post(f"/r/studies/{study_id}/invitations.csv", data={"csrf_token": token})
+    assert response.mimetype == "text/csv" and "attachment" in response.headers["Content-Disposition"]
+    rows = list(csv.DictReader(io.StringIO(response.text)))
+    assert [r["code"] for r in rows] == ["A", "B"] and all(len(r["url"].rsplit("/", 1)[1]) >= 32 for r in rows)
+    participant = app.test_client()
+    assert participant.get(first["A"].replace("http://localhost", "")).status_code == 404  # replaced
+    assert participant.get(rows[0]["url"].replace("http://localhost", "")).status_code == 302
+
+
+@pytest.mark.parametrize("platform, query", [
+    ("prolific", "PROLIFIC_PID=PID-A&STUDY_ID=s1&SESSION_ID=x9"),
+    ("mturk", "workerId=PID-A&assignmentId=as1&hitId=h1"),
+    ("sona", "id=PID-A"),
+])
+def test_recruitment_platform_entry_and_completion_redirect(app, platform, query):
+    study_id, _ = build_study(app, [("A", "female"), ("B", "female")], n_2afc_pairs=0, completion_code="CC77",
+                              completion_url="https://example.org/done?cc={code}&who={participant}")
+    client = app.test_client()
+    assert client.get(f"/p/enter/{study_id}/{platform}?{query.replace('PID-A', 'nobody')}").status_code == 404
+    assert client.get(f"/p/enter/{study_id}/{platform}?{query}").headers["Location"] == "/p/"
+    token = csrf_of(client.get("/p/consent").text)
+    client.post("/p/consent", data={"consent": "agree", "csrf_token": token})
+    client.post("/p/demographics", data={"gender": "female", "age": "30", "csrf_token": token})
+    client.post("/p/instructions", data={"csrf_token": token})
+    with app.app_context():
+        trials = db.session().scalar(select(Participant).where(Participant.code == "A")).trials
+    for trial in trials:
+        for q in trial.questions:
+            client.post("/api/answers", json={"trial_id": trial.id, "question": q, "value": 4,
+                                              "idempotency_key": f"platform-{trial.id}-{q}"}, headers={"X-CSRFToken": token})
+    done = client.post("/api/finish", headers={"X-CSRFToken": token}).json
+    assert done["redirect"] == "https://example.org/done?cc=CC77&who=PID-A"
+    with app.app_context():
+        person = db.session().scalar(select(Participant).where(Participant.code == "A"))
+        assert person.platform_session["platform"] == platform
+
+
+def test_progress_and_exports(app, client):
+    study_id, links = build_study(app, [("A", "female"), ("B", "female"), ("C", "female")], n_2afc_pairs=0)
+    for code in ("A", "B"):
+        participant = app.test_client()
+        token = enter(participant, links[code])
+        with app.app_context():
+            trials = db.session().scalar(select(Participant).where(Participant.code == code)).trials
+        for trial in trials:
+            for q, value in (("q1", 2), ("q2", 6 if trial.own_side == "left" else 2)):  # recoded Q2 = 6: similar
+                participant.post("/api/answers", json={"trial_id": trial.id, "question": q, "value": value,
+                                                       "idempotency_key": f"export-{trial.id}-{q}"},
+                                 headers={"X-CSRFToken": token})
+        if code == "A":
+            assert participant.post("/api/finish", headers={"X-CSRFToken": token}).status_code == 200
+    page = client.get(f"/r/studies/{study_id}")
+    assert "3 participants" in page.text and "2 started" in page.text and "1 finished" in page.text
+    tidy = client.get(f"/r/studies/{study_id}/responses.csv")
+    rows = list(csv.DictReader(io.StringIO(tidy.text)))
+    with app.app_context():
+        assert len(rows) == db.session().scalar(select(func.count()).select_from(Response)) == 8
+    assert {r["recoded"] for r in rows if r["question"] == "Q2"} == {"6"}
+    assert {r["label"] for r in rows if r["question"] == "Q2"} == {"-1"}
+    for fmt in ("csv", "json", "graphml"):
+        response = client.get(f"/r/studies/{study_id}/gaitweb.{fmt}")
+        assert response.status_code == 200
+        path = Path(app.instance_path) / f"web.{fmt}"
+        path.write_bytes(response.data)
+        web = GaitWeb.read(path)
+        assert sorted(web.labelled_pairs()) == [("A", "B", -1), ("A", "C", -1), ("B", "A", -1), ("B", "C", -1)]
+    report = client.get(f"/r/studies/{study_id}/report.json").json
+    assert report["progress"]["finished"] == 1 and report["labels"]["-1"] == 4
