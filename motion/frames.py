@@ -145,7 +145,7 @@ class Progress:
     relative_speed: float  # median speed of the pelvis relative to the stance foot, m/s
 
 
-def _facing(motion: Motion, up: np.ndarray) -> np.ndarray:
+def body_facing(motion: Motion, up: np.ndarray) -> np.ndarray:
     """Unit normal of the hip and shoulder lines (left − right) × up, NaN where neither line is known."""
     pos = motion.world_positions()
     sk = motion.skeleton
@@ -186,7 +186,7 @@ def walking_progress(motion: Motion, up: np.ndarray) -> Progress:
     relative_speed = float(np.nanmedian(np.linalg.norm(rel_velocity, axis=1))) if np.isfinite(rel_velocity).any() else 0.0
     follows = relative_speed > WALKING_SPEED and pelvis_speed < FOLLOWING_RATIO * relative_speed
     velocity = rel_velocity if follows else pelvis_velocity
-    return Progress(velocity=np.nan_to_num(velocity), facing=_facing(motion, up), sensor_follows=follows,
+    return Progress(velocity=np.nan_to_num(velocity), facing=body_facing(motion, up), sensor_follows=follows,
                     pelvis_speed=pelvis_speed, relative_speed=relative_speed)
 
 

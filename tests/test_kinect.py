@@ -363,6 +363,26 @@ def test_synthetic_leg_dropout_is_flagged_and_trimmed(tmp_path):
     assert np.isfinite(m.positions).all()
 
 
+def test_real_walks_away_from_the_sensor_get_left_and_right_swapped_back(shared_data):
+    segments = read_kinect(shared_data / KINECT / "gaitkinect_ranbernstein/miky/pd_1_a.skl")
+    away = [m for m in segments if m.meta["sensor_position"][2] < 0]  # the sensor is behind the walker
+    toward = [m for m in segments if m.meta["sensor_position"][2] > 0]
+    assert away and toward
+    assert all("back_view_swapped" in m.meta["flags"] for m in away)
+    assert not any("back_view_swapped" in m.meta["flags"] for m in toward)
+    for m in segments:  # +X is the walker's left once the labels are right
+        assert np.median(joint(m, "HipLeft")[:, 0] - joint(m, "HipRight")[:, 0]) > 0.05
+
+
+def test_synthetic_mirrored_labels_are_swapped_back(tmp_path):
+    truth = synthetic_walk()
+    swapped = [n.replace("Left", "@").replace("Right", "Left").replace("@", "Right") for n in V2_NAMES]
+    m = read_kinect(write_wide(tmp_path / "back.csv", to_camera(truth), names=swapped))[0]
+    assert "back_view_swapped" in m.meta["flags"]
+    ours = np.stack([joint(m, n) for n in V2_NAMES], axis=1)
+    assert np.sqrt(np.mean((ours - truth) ** 2)) < 0.012
+
+
 def test_all_zero_joints_are_reported_and_not_tracked(tmp_path):
     camera = to_camera(synthetic_walk(duration=3.0))
     camera[40:43, V2_NAMES.index("WristLeft")] = 0.0

@@ -43,7 +43,7 @@ from scipy.interpolate import interp1d
 
 from ..errors import GaitwebError, MotionFormatError
 from ..filters import fill_gaps, true_runs
-from ..frames import to_walker_frame
+from ..frames import body_facing, to_walker_frame
 from ..motion import INFERRED, NOT_TRACKED, TRACKED, Motion
 from ..names import CANONICAL_JOINTS, canonical_name, normalize
 from ..skeleton import Skeleton
@@ -58,6 +58,7 @@ MIN_JUMP_M = 0.4
 TORSO_CHANGE = 0.25
 LEG_BONE_TOLERANCE = 0.4
 MAX_FLOOR_RMS = 0.04  # m
+BACK_VIEW_FRACTION = 0.7  # share of frames facing backwards that makes a recording a back view
 MIN_PELVIS_HEIGHT, MAX_PELVIS_HEIGHT = 0.5, 1.4  # m above the floor fitted to the foot joints
 
 
@@ -915,7 +916,40 @@ def _walker_or_camera(motion: Motion) -> Motion:
         walker.warnings.append(f"implausible pelvis height {height:.2f} m above the fitted floor: the legs "
                                "are probably not seen")
         walker.meta["flags"] = sorted({*walker.meta.get("flags", []), "legs_out_of_view"})
-    return walker
+    return _undo_back_view(walker)
+
+
+def _mirror_permutation(skeleton: Skeleton) -> np.ndarray:
+    """Index permutation swapping left and right joints (canonical pairs, then mirrored spellings)."""
+    perm = skeleton.mirror_map()
+    for c, j in skeleton.canonical.items():
+        other = c.replace("left_", "right_") if c.startswith("left_") else c.replace("right_", "left_")
+        if other != c and other in skeleton.canonical:
+            perm[j] = skeleton.canonical[other]
+    return perm
+
+
+def _undo_back_view(walker: Motion) -> Motion:
+    """Kinect fits its skeleton as if the person faced the sensor: walking away, the labels come out
+    mirrored (the body "faces" backwards). When the hip/shoulder facing opposes the walking direction in
+    most frames, swap left and right back, with a warning."""
+    facing = body_facing(walker, np.array([0.0, 1.0, 0.0]))
+    heading = np.asarray(walker.meta["heading"])
+    agreement = np.sum(facing * np.stack([np.sin(heading), 0 * heading, np.cos(heading)], axis=1), axis=1)
+    agreement = agreement[np.isfinite(agreement)]
+    if len(agreement) == 0 or np.mean(agreement < -0.5) < BACK_VIEW_FRACTION:
+        return walker
+    perm = _mirror_permutation(walker.skeleton)
+    positions = walker.positions[:, perm]
+    tracking = None if walker.tracking is None else walker.tracking[:, perm]
+    sk = walker.skeleton
+    skeleton = Skeleton(sk.names, sk.parents.copy(), _median_offsets(positions, sk.parents, tracking))
+    fixed = walker.copy(skeleton=skeleton, positions=positions, tracking=tracking)
+    fixed.warnings.append(f"the body faces against the walking direction in {100 * np.mean(agreement < -0.5):.0f} % "
+                          "of frames (walking away from the sensor, which labels as if seen from the front): "
+                          "left and right swapped back")
+    fixed.meta["flags"] = sorted({*fixed.meta.get("flags", []), "back_view_swapped"})
+    return fixed
 
 
 def kinect_to_walker_frame(motion: Motion) -> Motion:
