@@ -112,7 +112,9 @@ def main() -> None:
     print(f"bvhio : parse {theirs_parse:.3f} s + FK {theirs_fk:.3f} s = {theirs_total:.3f} s")
     print(f"ratio : {theirs_total / ours_total:.1f}x faster (parse {theirs_parse / ours_parse:.1f}x, "
           f"FK {theirs_fk / ours_fk:.1f}x); goal >= 10x")
-    print(f"max |ours - bvhio| world position: {agreement:.2e} m")
+    extent = np.abs(reference).max()
+    print(f"max |ours - bvhio| world position: {agreement:.2e} m over a {extent:.0f} m walk "
+          f"({agreement / extent:.1e} relative; bvhio computes in float32)")
 
 
 if __name__ == "__main__":
