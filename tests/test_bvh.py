@@ -397,3 +397,24 @@ def test_other_up_axis_is_reported(shared_data: Path) -> None:
     z_up = read_bvh(shared_data / "edge/pybvh/bvh_example.bvh")
     assert z_up.meta["up_axis"] == "+z" and any("stands along +z" in w for w in z_up.warnings)
     assert read_bvh(shared_data / CMU_MB / "02_01.bvh").meta["up_axis"] == "+y"
+
+
+CMU_CONVERSIONS = sorted((SHARED_DATA / CMU_MB).glob("*.bvh")) + [
+    SHARED_DATA / "mocap/cmu_bvh_misc/cmu_12_01_walk.bvh", SHARED_DATA / "edge/fairmotion/01_01.bvh"]
+
+
+@pytest.mark.parametrize("path", CMU_CONVERSIONS, ids=_rel)
+def test_cgspeed_files_lose_only_their_reference_frame(path: Path, shared_data: Path) -> None:
+    """Every cgspeed conversion starts with the T-pose frame and has no other glitch."""
+    motion = read_bvh(path)
+    assert motion.meta["trimmed_frames"] == [0] and motion.meta["glitch_frames"] == [0]
+    assert motion.warnings == ["trimmed glitch frames (frames count from 1): #1 (T-pose reference)"]
+
+
+def test_byte_order_mark_and_latin1_names(tmp_path: Path) -> None:
+    bom = tmp_path / "bom.bvh"
+    bom.write_bytes(b"\xef\xbb\xbf" + VARIANT.encode())
+    assert read_bvh(bom, units="cm").skeleton.names[0] == "mixamorig:Hips"
+    latin = tmp_path / "latin.bvh"
+    latin.write_bytes(VARIANT.replace("mixamorig:Spine", "H\xfcfte").encode("latin-1"))
+    assert read_bvh(latin, units="cm").skeleton.names[1] == "H\u00fcfte"
