@@ -1,0 +1,76 @@
+"""``gaitweb study …``: the researcher's workflow from the command line, and its one-line errors."""
+
+from __future__ import annotations
+
+import csv
+import subprocess
+import sys
+
+import pytest
+from click.testing import CliRunner
+from sqlalchemy import select
+
+from study import create_app, db
+from study.commands import study_group
+from study.models import Participant, Researcher, Study
+
+
+@pytest.fixture
+def instance(tmp_path):
+    return tmp_path / "instance"
+
+
+def invoke(instance, *args, input=None):
+    result = CliRunner().invoke(study_group, ["--instance", str(instance), *args], input=input,
+                                catch_exceptions=True, standalone_mode=False)
+    return result
+
+
+def gaitweb(instance, *args) -> subprocess.CompletedProcess:
+    return subprocess.run([sys.executable, "-c", "from study.cli import main; main()", "study", "--instance",
+                           str(instance), *args], capture_output=True, text=True, timeout=120)
+
+
+def test_workflow_from_the_command_line(instance, tmp_path, shared_data):
+    assert invoke(instance, "create-admin", "alice", input="a long password\na long password\n").exit_code == 0
+    assert invoke(instance, "create", "pilot", "--seed", "9", "--pairs", "2").output.startswith("created study 'pilot'")
+    people = tmp_path / "people.csv"
+    people.write_text("code,gender\nS07,male\nS08,male\n")
+    assert "imported 2" in invoke(instance, "import-participants", "pilot", str(people)).output
+    walks = shared_data / "mocap/cmu_mb_bvh_01-09"
+    for code, walk in (("S07", "07_01.bvh"), ("S08", "08_01.bvh")):
+        out = invoke(instance, "upload-walk", "pilot", code, str(walks / walk))
+        assert out.exit_code == 0 and f"{code}: 2 cycles" in out.output and "T-pose" in out.output
+    links = tmp_path / "links.csv"
+    out = invoke(instance, "invite", "pilot", "--base-url", "https://study.example.org", "--out", str(links))
+    assert "2 invitation(s)" in out.output
+    rows = list(csv.DictReader(links.open()))
+    assert [r["code"] for r in rows] == ["S07", "S08"] and rows[0]["url"].startswith("https://study.example.org/p/")
+    app = create_app({"INSTANCE_PATH": str(instance), "RESUME_JOBS": False})
+    with app.app_context():
+        s = db.session()
+        assert s.scalar(select(Researcher.username)) == "alice"
+        assert s.scalar(select(Study.seed)) == 9
+        assert {p.walk_report["cycles"] for p in s.scalars(select(Participant))} == {2}
+    exported = tmp_path / "responses.csv"
+    assert invoke(instance, "export", "pilot", str(exported)).exit_code == 0
+    assert exported.read_text().startswith("study,participant,gender,reference")
+
+
+def test_user_errors_are_one_line_and_exit_2(instance, tmp_path):
+    assert invoke(instance, "create", "pilot").exit_code == 0
+    bad = tmp_path / "people.csv"
+    bad.write_text("code,gender\nA,female\nB,unicorn\nC,\n")
+    out = gaitweb(instance, "import-participants", "pilot", str(bad))
+    assert out.returncode == 2 and "Traceback" not in out.stderr
+    lines = out.stderr.strip().splitlines()
+    assert len(lines) == 1 and "2 bad row(s)" in lines[0] and "line 3" in lines[0] and "line 4" in lines[0]
+    missing = invoke(instance, "import-participants", "no-such-study", str(bad))
+    assert "no study called 'no-such-study'" in str(missing.exception)
+    junk = tmp_path / "junk.bvh"
+    junk.write_text("not a bvh\n")
+    good = tmp_path / "good.csv"
+    good.write_text("code,gender\nA,female\n")
+    assert invoke(instance, "import-participants", "pilot", str(good)).exit_code == 0
+    refused = gaitweb(instance, "upload-walk", "pilot", "A", str(junk))
+    assert refused.returncode == 2 and "junk.bvh" in refused.stderr and len(refused.stderr.strip().splitlines()) == 1
