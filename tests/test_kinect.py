@@ -421,6 +421,21 @@ def test_time_units_are_told_from_magnitudes(tmp_path, unit, scale):
     assert m.meta["time_unit"] == unit
 
 
+def test_tracking_states_written_as_sdk_names(tmp_path):
+    camera = to_camera(synthetic_walk(duration=2.0))
+    tracking = np.full(camera.shape[:2], 2)
+    tracking[10:12, V2_NAMES.index("WristLeft")] = 1
+    tracking[30, V2_NAMES.index("Head")] = 0
+    path = write_wide(tmp_path / "states.csv", camera, tracking=tracking)
+    table = pd.read_csv(path)
+    states = [c for c in table.columns if c.endswith("_tracked")]
+    table[states] = table[states].replace({0: "NotTracked", 1: "Inferred", 2: "Tracked"})
+    table.to_csv(path, index=False)
+    m = read_kinect(path, clean=False, walker_frame=False)[0]
+    ours = m.tracking[:, [m.skeleton.index(n) for n in V2_NAMES]]
+    assert np.array_equal(ours, tracking)
+
+
 def test_irregular_timestamps_are_resampled(tmp_path):
     camera = to_camera(synthetic_walk(duration=3.0))
     path = write_wide(tmp_path / "t.csv", camera)

@@ -4,7 +4,7 @@ Layouts (columns are always matched by joint NAME through :func:`motion.names.ca
     wide    CSV/TSV/semicolon table with a header row: an optional time column, ``<Joint>_X`` /
             ``<Joint> X`` / ``<Joint>X`` / ``<Joint>.x`` coordinate columns (or ``<Joint> X, Y, Z`` where the
             Y and Z columns are bare), optional ``<Joint>_tracked`` state columns (0 not tracked,
-            1 inferred, 2 tracked) and ``FloorPlane_A..D``; other columns are ignored (GaitKinect .skl,
+            1 inferred, 2 tracked; or the SDK's NotTracked/Inferred/Tracked) and ``FloorPlane_A..D``; other columns are ignored (GaitKinect .skl,
             UCalgary BT Labs, Kinect Studio style exports).
     long    one ``Joint;x;y;z[;state]`` line per joint per frame; a frame starts when the first joint's
             name comes again (Andersson & Araujo 2015).
@@ -90,6 +90,8 @@ _COORD = re.compile(r"^(?P<joint>.*?)[\s_.\-:]*(?P<axis>[xyz])$", re.IGNORECASE)
 _STATE = re.compile(r"^(?P<joint>.+?)[\s_.\-:]*(?:tracked|tracking[\s_]?state|trackingstate|state|tracking)$",
                     re.IGNORECASE)
 _TIME = re.compile(r"^(?:time|timestamp|t|relative[\s_]?time|ticks)(?:[\s_\-(\[].*)?$", re.IGNORECASE)
+_STATE_WORD = re.compile(r"(?<![^\s,;\t])(not[\s_]?tracked|inferred|tracked)(?![^\s,;\t])", re.IGNORECASE)
+_STATE_CODES = {"nottracked": "0", "inferred": "1", "tracked": "2"}
 _FLOOR = re.compile(r"^floor[\s_]?(?:clip[\s_]?)?plane[\s_.\-]*(?P<c>[abcd])$", re.IGNORECASE)
 
 
@@ -243,6 +245,8 @@ def _parse_wide(text: str, path) -> _Raw:
     body = lines[1:]
     if not body:
         raise MotionFormatError("the table has a header but no frames", path, header_no)
+    if columns.states and _STATE_WORD.search(body[0][1]):  # Kinect SDK enum names instead of 0/1/2
+        body = [(n, _STATE_WORD.sub(lambda m: _STATE_CODES[normalize(m[1])], line)) for n, line in body]
     numbers = [n for n, _ in body]
     names = sorted(columns.joints)
     state_cols = [columns.states.get(j) for j in names]
