@@ -16,7 +16,7 @@ from .avatar import Avatar
 from .cache import ClipCache, content_key
 from .retarget import retarget
 from .scene import Actor, RenderSettings, render_frames
-from .video import compose_side_by_side, write_poster, write_video
+from .video import compose_posters, compose_side_by_side, write_poster, write_video
 
 
 @dataclass(frozen=True)
@@ -113,7 +113,9 @@ def render_pair(left: Motion, right: Motion, avatar: Avatar, path: str | os.Path
             store = ClipCache(scratch if cache is None else cache)
         left_key, _ = render_cached_clip(left, avatar, store, settings)
         right_key, _ = render_cached_clip(right, avatar, store, settings)
-        n = compose_side_by_side(store.video(left_key), store.video(right_key), path, timing, poster_path)
+        if poster_path is not None:
+            compose_posters(store.poster(left_key), store.poster(right_key), poster_path)
+        n = compose_side_by_side(store.video(left_key), store.video(right_key), path, timing)
     return ClipInfo(path, poster_path, n, 2 * settings.width, settings.height, settings.fps)
 
 

@@ -40,7 +40,7 @@ from .avatar import Avatar, AvatarError, parse_avatar_spec
 from .cache import ClipCache
 from .clips import clip_key, pair_key, render_clip
 from .scene import RenderSettings
-from .video import compose_side_by_side
+from .video import compose_posters, compose_side_by_side
 
 Progress = Callable[[int, int, str], None]
 
@@ -176,8 +176,8 @@ def _render_pair_task(job: PairJob, key: str, left_key: str, right_key: str, cac
         return key, False
     for clip, clip_k in ((job.left, left_key), (job.right, right_key)):
         _render_clip_task(clip, clip_k, cache_root)  # another shard may not have rendered it yet
-    compose_side_by_side(cache.video(left_key), cache.video(right_key), cache.video(key), job.timing,
-                         poster=cache.poster(key))
+    compose_posters(cache.poster(left_key), cache.poster(right_key), cache.poster(key))
+    compose_side_by_side(cache.video(left_key), cache.video(right_key), cache.video(key), job.timing)
     return key, True
 
 

@@ -89,35 +89,61 @@ def video_fps(path: str | os.PathLike) -> float:
         reader.close()
 
 
-def match_length(left: np.ndarray, right: np.ndarray, timing: str = "pad") -> tuple[np.ndarray, np.ndarray]:
-    """Give two frame stacks the same length: ``pad`` holds the shorter one's last frame, ``trim`` cuts the
-    longer one."""
-    if timing not in ("pad", "trim"):
-        raise VideoError(f"timing {timing!r} must be 'pad' or 'trim'")
-    n = max(len(left), len(right)) if timing == "pad" else min(len(left), len(right))
+def frame_count(path: str | os.PathLike) -> int:
+    """Number of video frames, from the container index (ffprobe) or, without ffprobe, by decoding."""
+    ffprobe = shutil.which("ffprobe")
+    if ffprobe is not None:
+        result = subprocess.run([ffprobe, "-v", "error", "-select_streams", "v:0", "-show_entries",
+                                 "stream=nb_frames", "-of", "csv=p=0", str(path)], capture_output=True, text=True)
+        if result.returncode == 0 and result.stdout.strip().isdigit():
+            return int(result.stdout.strip())
+    import imageio_ffmpeg
 
-    def fit(frames: np.ndarray) -> np.ndarray:
-        if len(frames) >= n:
-            return frames[:n]
-        return np.concatenate([frames, np.repeat(frames[-1:], n - len(frames), axis=0)])
-
-    return fit(left), fit(right)
+    return int(imageio_ffmpeg.count_frames_and_secs(str(path))[0])
 
 
 def compose_side_by_side(left: str | os.PathLike, right: str | os.PathLike, path: str | os.PathLike,
-                         timing: str = "pad", poster: str | os.PathLike | None = None) -> int:
-    """Decode two single-view clips, stack them left | right frame by frame and encode the pair video."""
-    a, b = read_frames(left), read_frames(right)
-    if a.shape[1:] != b.shape[1:]:
-        raise VideoError(f"{path}: clips differ in size ({a.shape[2]}x{a.shape[1]} vs {b.shape[2]}x{b.shape[1]})")
-    fps_a, fps_b = video_fps(left), video_fps(right)
-    if abs(fps_a - fps_b) > 1e-3:
-        raise VideoError(f"{path}: clips differ in frame rate ({fps_a} vs {fps_b} fps)")
-    a, b = match_length(a, b, timing)
-    pair = np.concatenate([a, b], axis=2)
-    if poster is not None:
-        write_poster(pair[len(pair) // 2], poster)
-    return write_video(pair, path, fps_a)
+                         timing: str = "pad") -> int:
+    """Stack two single-view clips left | right into one pair video with a single ffmpeg run (decode
+    both, hstack, encode; no raw frames through Python). ``pad`` holds the shorter clip's last frame,
+    ``trim`` cuts the longer; returns the pair's frame count."""
+    import imageio_ffmpeg
+
+    if timing not in ("pad", "trim"):
+        raise VideoError(f"timing {timing!r} must be 'pad' or 'trim'")
+    sizes = [probe_size(p) for p in (left, right)]
+    if sizes[0] != sizes[1]:
+        raise VideoError(f"{path}: clips differ in size ({sizes[0]} vs {sizes[1]})")
+    fps_left, fps_right = video_fps(left), video_fps(right)
+    if abs(fps_left - fps_right) > 1e-3:
+        raise VideoError(f"{path}: clips differ in frame rate ({fps_left} vs {fps_right} fps)")
+    counts = [frame_count(left), frame_count(right)]
+    n = max(counts) if timing == "pad" else min(counts)
+    pads = [n - c if c < n else 0 for c in counts]
+    graph = (f"[0:v]tpad=stop_mode=clone:stop={pads[0]}[a];[1:v]tpad=stop_mode=clone:stop={pads[1]}[b];"
+             f"[a][b]hstack=inputs=2,trim=end_frame={n},setpts=PTS-STARTPTS[v]")
+    with atomic_path(path) as tmp:
+        cmd = [imageio_ffmpeg.get_ffmpeg_exe(), "-y", "-v", "error", "-i", str(left), "-i", str(right),
+               "-filter_complex", graph, "-map", "[v]", "-c:v", "libx264", "-crf", str(CRF), "-preset", PRESET,
+               "-pix_fmt", "yuv420p", "-r", f"{fps_left:g}", "-movflags", "+faststart", str(tmp)]
+        result = subprocess.run(cmd, capture_output=True, text=True)
+        if result.returncode != 0:
+            raise VideoError(f"{path}: ffmpeg could not compose the pair: {result.stderr.strip()[-300:]}")
+    return n
+
+
+def probe_size(path: str | os.PathLike) -> tuple[int, int]:
+    reader = imageio.get_reader(path, format="FFMPEG")
+    try:
+        return tuple(reader.get_meta_data()["size"])
+    finally:
+        reader.close()
+
+
+def compose_posters(left: str | os.PathLike, right: str | os.PathLike, path: str | os.PathLike) -> None:
+    """A pair's poster: the two clips' posters side by side."""
+    frames = [np.asarray(Image.open(p).convert("RGB")) for p in (left, right)]
+    write_poster(np.concatenate(frames, axis=1), path)
 
 
 def write_poster(frame: np.ndarray, path: str | os.PathLike) -> None:
