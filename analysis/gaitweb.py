@@ -17,6 +17,7 @@ The formats are documented in ``docs/responses-csv.md``.
 from __future__ import annotations
 
 import csv
+import io
 import json
 import os
 import tempfile
@@ -165,8 +166,7 @@ class GaitWeb:
     def from_responses_csv(cls, path: str | os.PathLike) -> GaitWeb:
         """Read a tidy responses CSV (one row per answer; see docs/responses-csv.md)."""
         path = Path(path)
-        table = _read_csv(path)
-        where = [f"{path}:{line}" for line in range(2, len(table) + 2)]
+        table, where = _read_csv(path)
         return cls.from_answers(table, where, source=f"{path}:1", default_study=path.stem)
 
     @classmethod
@@ -216,10 +216,10 @@ class GaitWeb:
         if suffix in (".graphml", ".xml"):
             return cls._from_graphml(path)
         if suffix in (".csv", ".tsv", ".txt"):
-            header = _read_csv(path, nrows=0).columns
-            if "question" in header or "response" in header:
-                return cls.from_responses_csv(path)
-            return cls._from_edge_csv(path)
+            table, where = _read_csv(path)
+            if {"raw_q1", "raw_q2"} & set(table.columns):
+                return cls._from_edge_table(table, where, path)
+            return cls.from_answers(table, where, source=f"{path}:1", default_study=path.stem)
         raise GaitwebError(f"{path}: unknown gait-web format {suffix!r} (use .csv, .json or .graphml)")
 
     @classmethod
@@ -260,16 +260,14 @@ class GaitWeb:
         return cls._from_graph(graph, path)
 
     @classmethod
-    def _from_edge_csv(cls, path: Path) -> GaitWeb:
+    def _from_edge_table(cls, table: pd.DataFrame, lines: Sequence[str], path: Path) -> GaitWeb:
         """An exported edge table (one row per edge) back to answers; q1/q2/label are recomputed."""
-        table = _read_csv(path)
         for column in ("participant", "reference", "study"):
             if column not in table:
-                raise ResponsesError(f"{path}:1: missing column {column!r} (not a responses CSV either: "
-                                     "it has no 'question'/'response' columns)")
+                raise ResponsesError(f"{path}:1: missing column {column!r} of an exported gait-web edge table")
         rows, where = [], []
         suffixed = {q: [c for c in table.columns if c.endswith(f"_{q.lower()}")] for q in ("Q1", "Q2")}
-        for line, record in enumerate(table.to_dict("records"), start=2):
+        for line, record in zip(lines, table.to_dict("records"), strict=True):
             for question in ("Q1", "Q2"):
                 raw = record.get(_answer_attr("response", question))
                 if _blank(raw):
@@ -283,7 +281,7 @@ class GaitWeb:
                               reference_motion=record.get("reference_motion"))
                 answer.pop("raw", None)
                 rows.append(answer)
-                where.append(f"{path}:{line} ({question})")
+                where.append(f"{line} ({question})")
         if not rows:
             raise ResponsesError(f"{path}: no answers (no raw_q1/raw_q2 values)")
         return cls.from_answers(pd.DataFrame(rows), where, source=str(path), default_study=path.stem)
@@ -359,16 +357,49 @@ class GaitWeb:
 
 
 # ---------------------------------------------------------------------- helpers
-def _read_csv(path: Path, nrows: int | None = None) -> pd.DataFrame:
-    """All cells as text (blank = None); delimiter sniffed so TSV exports work too."""
+def _read_csv(path: Path) -> tuple[pd.DataFrame, list[str]]:
+    """All cells as stripped text (blank = None) and each row's "file:line"; the delimiter (, ; tab) is sniffed.
+
+    Strict where pandas is lenient: a row with more or fewer fields than the header, a repeated column
+    name and a value under an unnamed column are errors naming the line.
+    """
     try:
-        table = pd.read_csv(path, dtype=str, keep_default_na=False, sep=None, engine="python", nrows=nrows)
+        text = path.read_text(encoding="utf-8-sig")
     except FileNotFoundError:
         raise GaitwebError(f"{path}: no such file") from None
-    except (pd.errors.ParserError, pd.errors.EmptyDataError, UnicodeDecodeError, csv.Error) as err:
-        raise ResponsesError(f"{path}: not a readable CSV ({str(err).splitlines()[0]})") from None
-    table.columns = [str(c).strip() for c in table.columns]
-    return table.map(lambda v: None if _blank(v) else v.strip())
+    except UnicodeDecodeError as err:
+        raise ResponsesError(f"{path}: not UTF-8 text ({err.reason} at byte {err.start})") from None
+    if not text.strip():
+        raise ResponsesError(f"{path}: empty file")
+    try:
+        delimiter = csv.Sniffer().sniff(text[:4096], delimiters=",;\t").delimiter
+    except csv.Error:
+        delimiter = ","
+    reader = csv.reader(io.StringIO(text), delimiter=delimiter)
+    header = [name.strip() for name in next(reader)]
+    repeated = sorted({name for name in header if name and header.count(name) > 1})
+    if repeated:
+        raise ResponsesError(f"{path}:1: column(s) {', '.join(map(repr, repeated))} appear more than once")
+    rows, where = [], []
+    try:
+        for record in reader:
+            if not any(cell.strip() for cell in record):
+                continue
+            if len(record) != len(header):
+                raise ResponsesError(f"{path}:{reader.line_num}: {len(record)} fields, but the header has "
+                                     f"{len(header)}")
+            rows.append([cell.strip() or None for cell in record])
+            where.append(f"{path}:{reader.line_num}")
+    except csv.Error as err:
+        raise ResponsesError(f"{path}:{reader.line_num}: {err}") from None
+    table = pd.DataFrame(rows, columns=header, dtype=object)
+    for position, name in enumerate(header):
+        if not name:
+            filled = table.iloc[:, position].notna().to_numpy()
+            if filled.any():
+                raise ResponsesError(f"{where[int(np.flatnonzero(filled)[0])]}: a value under unnamed column "
+                                     f"{position + 1}")
+    return table.loc[:, [bool(name) for name in header]], where
 
 
 def _require_present(table: pd.DataFrame, columns: Sequence[str], where: Sequence[str]) -> None:

@@ -160,3 +160,26 @@ def test_unreadable_inputs(tmp_path):
         GaitWeb.read(tmp_path / "web.graphml")
     with pytest.raises(GaitwebError, match="unknown export format"):
         simulate_study(6, 2, seed=0).web().write(tmp_path / "web.txt")
+
+
+@pytest.mark.parametrize(("text", "message"), [
+    ("", r"empty file"),
+    ("participant,reference,question,response,own_side\n", r":1: no answers"),
+    ("participant,reference,question,response,own_side\nA,B,Q2,3,left,x,y\n", r":2: 7 fields, but the header has 5"),
+    ("participant,reference,question,response,own_side\n\nA,B,Q2,3\n", r":3: 4 fields, but the header has 5"),
+    ("participant,response,reference,question,response,own_side\n", r":1: column\(s\) 'response' appear more"),
+    ("participant,reference,question,response,own_side,\nA,B,Q2,3,left,x\n", r":2: a value under unnamed column 6"),
+])
+def test_malformed_files_name_the_line(tmp_path, text, message):
+    path = tmp_path / "responses.csv"
+    path.write_text(text, encoding="utf-8")
+    with pytest.raises(ResponsesError, match=message):
+        GaitWeb.read(path)
+
+
+def test_semicolon_and_tab_files_are_read(tmp_path):
+    for delimiter in (";", "\t"):
+        path = tmp_path / "answers.csv"
+        path.write_text(delimiter.join(["participant", "reference", "question", "response", "own_side"])
+                        + "\n" + delimiter.join(["A", "B", "Q2", "6", "right"]) + "\n", encoding="utf-8")
+        assert GaitWeb.read(path).labelled_pairs() == [("A", "B", 1)]
