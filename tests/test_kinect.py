@@ -383,6 +383,16 @@ def test_synthetic_mirrored_labels_are_swapped_back(tmp_path):
     assert np.sqrt(np.mean((ours - truth) ** 2)) < 0.012
 
 
+def test_a_recording_with_no_good_stretch_is_returned_uncut_with_warnings(tmp_path):
+    camera = to_camera(synthetic_walk())
+    legs = [V2_NAMES.index(n) for n in ("KneeLeft", "AnkleLeft", "FootLeft")]
+    camera[:, legs] = camera[0, legs]  # the left leg never moves: frozen all along
+    segments = read_kinect(write_wide(tmp_path / "frozen.csv", camera), walker_frame=False)
+    assert len(segments) == 1 and segments[0].n_frames == len(camera)
+    assert "legs_out_of_view" in segments[0].meta["flags"]
+    assert any("returned uncut" in w for w in segments[0].warnings)
+
+
 def test_all_zero_joints_are_reported_and_not_tracked(tmp_path):
     camera = to_camera(synthetic_walk(duration=3.0))
     camera[40:43, V2_NAMES.index("WristLeft")] = 0.0
@@ -521,5 +531,8 @@ def test_fuzz_numeric_tables_parse_or_fail_cleanly(frames, seed):
     except MotionFormatError:
         return
     for m in segments:
-        assert m.tracking is not None and m.tracking.shape == (m.n_frames, 2)
-        assert ((m.tracking == NOT_TRACKED) | np.isfinite(m.positions).all(axis=2)).all()
+        finite = np.isfinite(m.positions).all(axis=2)
+        if m.tracking is None:
+            assert finite.all()
+        else:  # every missing position is marked not tracked
+            assert m.tracking.shape == (m.n_frames, 2) and ((m.tracking == NOT_TRACKED) | finite).all()

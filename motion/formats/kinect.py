@@ -22,7 +22,10 @@ Cleaning (``clean=True``) reports in ``warnings`` and ``meta["flags"]``, and cut
 the pelvis jumping farther than a person can move in one frame, or the torso length changing by more than
 25 %), and legs leaving the view (``legs_out_of_view``: knee/ankle/foot outside the sensor's field of view,
 not tracked or long inferred, frozen, or with a bone length far from the recording's median). Bad stretches up to ``max_gap_s`` are
-interpolated, longer ones split the recording, and pieces shorter than 0.5 s cut from it are dropped.
+interpolated, longer ones split the recording, and pieces shorter than 0.5 s cut from it are dropped; when
+nothing passes, the longest segment is returned uncut with the warnings. In the walker frame it also flags
+``unreliable_floor`` (stance feet scattered about the fitted floor) and ``back_view_swapped`` (walking
+away, Kinect labels the skeleton as if seen from the front: left and right are swapped back).
 """
 
 from __future__ import annotations
@@ -748,8 +751,9 @@ def _span(a: int, b: int, fps: float, offset: float) -> str:
     return f"frames {a}-{b - 1} ({offset + a / fps:.2f}-{offset + b / fps:.2f} s)"
 
 
-def _clean(motion: Motion, sensor: str | None, max_gap_s: float) -> list[Motion]:
-    """Cut a gap-free segment to the frames that show the walker with legs in view (see the module notes)."""
+def _clean(motion: Motion, sensor: str | None, max_gap_s: float) -> tuple[list[Motion], list[str], list[str]]:
+    """Cut a gap-free segment to the frames that show the walker with legs in view (see the module notes);
+    returns the pieces kept, and the warnings and flags that explain the cuts."""
     fps, offset = motion.fps, motion.meta.get("start_s", 0.0)
     positions = motion.positions.copy()
     tracking = (motion.tracking.copy() if motion.tracking is not None
@@ -832,7 +836,7 @@ def _clean(motion: Motion, sensor: str | None, max_gap_s: float) -> list[Motion]
         if len(joined) > 1 or (a, b) != (0, F):
             piece.warnings.append(f"kept {_span(a, b, fps, offset)} of this segment")
         result.append(fill_gaps(piece, max_gap_s))
-    return result
+    return result, warn, sorted(set(flags))
 
 
 def _same_body(kept: tuple[int, int], other: tuple[int, int], pelvis: np.ndarray, torso: np.ndarray | None,
@@ -880,6 +884,7 @@ def _segments(raw: _Raw, path, *, clean: bool, walker_frame: bool, max_gap_s: fl
                  "n_time_segments": len(runs)}
     base_meta.update({k: v for k, v in raw.meta.items() if k not in ("flags", "space")})
     motions: list[Motion] = []
+    uncut: list[tuple[Motion, list[str], list[str]]] = []
     for i, (a, b, times) in enumerate(runs):
         seg_pos, seg_track, resampled = _uniform(positions[a:b], None if tracking is None else tracking[a:b],
                                                  times, fps)
@@ -890,10 +895,19 @@ def _segments(raw: _Raw, path, *, clean: bool, walker_frame: bool, max_gap_s: fl
                     flags=list(raw.meta.get("flags", [])))
         motion = Motion(skeleton, fps, positions=seg_pos, tracking=seg_track, warnings=warn, source=str(path),
                         format=sensor, meta=meta)
-        motions.extend(_clean(motion, sensor, max_gap_s) if clean else [motion])
-    if not motions:
-        raise MotionFormatError("no usable stretch of frames: every part was too short, showed another "
-                                "body or had the legs out of view", path)
+        if not clean:
+            motions.append(motion)
+            continue
+        pieces, why, flags = _clean(motion, sensor, max_gap_s)
+        motions.extend(pieces)
+        uncut.append((motion, why, flags))
+    if not motions:  # nothing passed the checks: report, and hand back the longest stretch as it is
+        motion, why, flags = max(uncut, key=lambda u: u[0].n_frames)
+        motion = fill_gaps(motion.copy(meta=dict(motion.meta, flags=flags)), max_gap_s)
+        motion.warnings.extend(why)
+        motion.warnings.append("no stretch of frames passed the checks above: the longest segment is returned "
+                               "uncut; treat it with care")
+        motions = [motion]
     if walker_frame:
         motions = [_walker_or_camera(m) for m in motions]
     for i, m in enumerate(motions):
