@@ -2,7 +2,7 @@
 
 ``gaitweb motion info FILE…``     format, joints and their canonical names, frames, rate, units, warnings and
                                   every gait cycle (``--json`` for a machine-readable list)
-``gaitweb motion convert IN OUT`` any readable motion to BVH (rotational motions) or to a Kinect wide CSV
+``gaitweb motion convert IN OUT`` any readable motion to BVH (rotational motions), Kinect JSON or a wide CSV
 ``gaitweb motion walker``         a procedural walker as BVH, optionally with a noisy Kinect capture
 """
 
@@ -18,7 +18,7 @@ from .errors import GaitwebError, MotionFormatError
 from .formats import UNIT_SCALES
 from .io import load, load_segments, save_bvh
 from .motion import Motion
-from .noise import kinect_capture, write_kinect_csv
+from .noise import kinect_capture, write_capture
 from .walker import generate_walker
 
 UNIT_CHOICES = ("auto", *UNIT_SCALES)
@@ -117,10 +117,12 @@ def info_command(files: tuple[str, ...], as_json: bool, asf: str | None, units: 
 @click.option("--units", type=click.Choice(UNIT_CHOICES), default="auto", show_default=True,
               help="Length unit of a BVH/AMC input.")
 def convert_command(source: str, target: str, asf: str | None, units: str) -> None:
-    """Read IN (any supported format) and write OUT: .bvh (metres) or .csv (Kinect-style wide table)."""
+    """Read IN (any supported format) and write OUT: .bvh (rotational motions, metres), .json (joint positions
+    in the Kinect JSON form, walker frame) or .csv (joint positions as a Kinect wide table; readers take a
+    table for camera space, so prefer .json for what was read from a file)."""
     suffix = Path(target).suffix.lower()
-    if suffix not in (".bvh", ".csv"):
-        raise GaitwebError(f"{target}: output must be .bvh or .csv, not {suffix or 'no extension'!r}")
+    if suffix not in (".bvh", ".csv", ".json"):
+        raise GaitwebError(f"{target}: output must be .bvh, .csv or .json, not {suffix or 'no extension'!r}")
     motion = load(source, asf=asf, units=_units(units))
     if suffix == ".bvh":
         if not motion.is_rotational:
@@ -128,7 +130,7 @@ def convert_command(source: str, target: str, asf: str | None, units: str) -> No
                                     "rotations: convert it to .csv, or retarget it onto a skeleton first", source)
         save_bvh(motion, target)
     else:
-        write_kinect_csv(motion, target)
+        write_capture(motion, target)
     click.echo(f"{target}: {motion.n_frames} frames at {motion.fps:.6g} Hz from {source}")
 
 
@@ -141,7 +143,7 @@ def convert_command(source: str, target: str, asf: str | None, units: str) -> No
 @click.option("--gender", type=click.Choice(["female", "male", "neutral"]), default=None,
               help="Presentation the parameters are drawn for (default: drawn from the seed).")
 @click.option("--kinect", "kinect_path", type=click.Path(dir_okay=False),
-              help="Also write a noisy Kinect v2 capture of the walk as a wide CSV.")
+              help="Also write a noisy Kinect v2 capture of the walk: a wide CSV table, or Kinect JSON for .json.")
 @click.option("--camera", type=click.Choice(["side", "front", "oblique", "none"]), default="side", show_default=True,
               help="Where the simulated sensor stands (none: walker-frame coordinates).")
 @click.option("--noise-seed", type=int, default=None, help="Seed of the sensor noise (default: --seed).")
@@ -157,7 +159,7 @@ def walker_command(seed: int, output: str, duration: float, fps: float, gender: 
     if kinect_path:
         capture = kinect_capture(motion, seed=seed if noise_seed is None else noise_seed,
                                  camera=None if camera == "none" else camera)
-        write_kinect_csv(capture, kinect_path)
+        write_capture(capture, kinect_path)
         click.echo(f"{kinect_path}: Kinect v2 capture ({camera} camera), {capture.n_frames} frames at "
                    f"{capture.fps:g} Hz, {_untracked_share(capture):.1%} joint samples not tracked")
 

@@ -16,11 +16,13 @@ head joint at the head's centre), and adds the sensor's errors:
   ends where the sensor first and last sees the pelvis (``meta["start_s"]``).
 
 :func:`write_kinect_csv` writes such a capture as a wide CSV table (``time_ms``, ``<Joint>_X/_Y/_Z/_tracked``)
-that :func:`motion.formats.kinect.read_kinect` reads back.
+and :func:`write_kinect_json` in the documented JSON form; :func:`motion.formats.kinect.read_kinect` reads
+both back.
 """
 
 from __future__ import annotations
 
+import json
 import os
 import tempfile
 from dataclasses import asdict, dataclass
@@ -104,8 +106,8 @@ class NoiseModel:
 
     jitter_m: float = 0.02
     jitter_tau_s: float = 0.1
-    inferred_rate: float = 0.15
-    inferred_mean_s: float = 0.3
+    inferred_rate: float = 0.1
+    inferred_mean_s: float = 0.2
     inferred_bias_m: float = 0.04
     dropout_rate: float = 0.02
     dropout_mean_s: float = 0.1
@@ -184,7 +186,7 @@ def _correlated_noise(rng: np.random.Generator, shape: tuple[int, ...], fps: flo
 
 
 def kinect_capture(motion: Motion, *, seed: int = 0, jitter_m: float = 0.02, dropout_rate: float = 0.02,
-                   inferred_rate: float = 0.15, dropout: str = "freeze", fps: float = 30.0,
+                   inferred_rate: float = 0.1, dropout: str = "freeze", fps: float = 30.0,
                    camera: Camera | str | None = None, noise: NoiseModel | None = None) -> Motion:
     """A noisy Kinect-v2-like capture of ``motion`` (see the module notes): a position-only Motion with the
     25 Kinect v2 joints, ``tracking`` states, ``fps`` (30 Hz), ``format="kinect-v2"``, in the walker frame
@@ -261,25 +263,65 @@ def _drop(points: np.ndarray, lost: np.ndarray, mode: str) -> np.ndarray:
     return np.take_along_axis(points, source[..., None], axis=0)
 
 
-def write_kinect_csv(motion: Motion, path: str | PathLike) -> None:
-    """Write a position-only motion as a wide Kinect CSV table: ``time_ms`` then ``<Joint>_X``, ``_Y``,
-    ``_Z`` (metres) and ``_tracked`` (0/1/2) per joint; missing positions are empty cells. The file is
-    written to a temporary name and renamed, so a failure leaves nothing half-written."""
-    if motion.positions is None:
-        motion = motion.as_positions()
-    names = motion.skeleton.names
-    tracking = motion.tracking if motion.tracking is not None else np.full((motion.n_frames, len(names)), TRACKED)
-    columns: dict[str, np.ndarray] = {"time_ms": np.round(motion.times * 1000.0, 3)}
-    for j, name in enumerate(names):
-        columns.update({f"{name}_{axis}": motion.positions[:, j, k] for k, axis in enumerate("XYZ")})
-        columns[f"{name}_tracked"] = tracking[:, j].astype(int)
-    table = pd.DataFrame(columns)
+def _atomic_write(path: str | PathLike, write) -> None:
+    """Call ``write(temporary_path)`` then rename onto ``path``, so a failure leaves nothing half-written."""
     path = Path(path)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    try:
+        fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    except OSError as err:
+        raise GaitwebError(f"{path}: cannot write: {err.strerror or err}") from err
     os.close(fd)
     try:
-        table.to_csv(tmp, index=False, na_rep="", float_format="%.5f")
+        write(tmp)
         os.replace(tmp, path)
     except BaseException:
         Path(tmp).unlink(missing_ok=True)
         raise
+
+
+def _tracking_of(motion: Motion) -> np.ndarray:
+    if motion.tracking is not None:
+        return motion.tracking
+    return np.where(np.isnan(motion.positions).any(axis=2), NOT_TRACKED, TRACKED).astype(np.int8)
+
+
+def write_kinect_csv(motion: Motion, path: str | PathLike) -> None:
+    """Write a motion's joint positions as a wide Kinect CSV table: ``time_ms`` then ``<Joint>_X``, ``_Y``,
+    ``_Z`` (metres) and ``_tracked`` (0/1/2) per joint; missing positions are empty cells.
+
+    A table cannot say which coordinate space it holds and readers take it for the sensor's camera space;
+    write walker-frame data (what the readers return) with :func:`write_kinect_json` instead."""
+    motion = motion if motion.positions is not None else motion.as_positions()
+    tracking = _tracking_of(motion)
+    columns: dict[str, np.ndarray] = {"time_ms": np.round(motion.times * 1000.0, 3)}
+    for j, name in enumerate(motion.skeleton.names):
+        columns.update({f"{name}_{axis}": motion.positions[:, j, k] for k, axis in enumerate("XYZ")})
+        columns[f"{name}_tracked"] = tracking[:, j].astype(int)
+    table = pd.DataFrame(columns)
+    _atomic_write(path, lambda tmp: table.to_csv(tmp, index=False, na_rep="", float_format="%.5f"))
+
+
+def write_kinect_json(motion: Motion, path: str | PathLike) -> None:
+    """Write a motion's joint positions in the documented Kinect JSON form (docs/kinect-json.md), with
+    ``space`` "camera" for camera-space captures and "world" otherwise; lost joints are [0, 0, 0, 0]."""
+    motion = motion if motion.positions is not None else motion.as_positions()
+    tracking = _tracking_of(motion)
+    values = np.concatenate([np.nan_to_num(np.round(motion.positions, 5)), tracking[..., None]], axis=2)
+    values[tracking == NOT_TRACKED, :3] = 0.0
+    names = motion.skeleton.names
+    frames = [{"t": round(float(t), 6), "joints": dict(zip(names, row.tolist(), strict=True))}
+              for t, row in zip(motion.times, values, strict=True)]
+    doc = {"sensor": motion.meta.get("sensor", motion.format if motion.format.startswith("kinect") else "kinect"),
+           "fps": motion.fps, "units": "m", "space": "camera" if motion.meta.get("space") == "camera" else "world",
+           "frames": frames}
+
+    def dump(tmp: str) -> None:
+        with open(tmp, "w", encoding="utf-8") as out:
+            json.dump(doc, out, separators=(",", ":"))
+
+    _atomic_write(path, dump)
+
+
+def write_capture(motion: Motion, path: str | PathLike) -> None:
+    """Write joint positions as Kinect JSON (``.json``) or a wide CSV table (any other name)."""
+    (write_kinect_json if Path(path).suffix.lower() == ".json" else write_kinect_csv)(motion, path)
