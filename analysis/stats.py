@@ -341,6 +341,7 @@ def ordinal_regression(answers: pd.DataFrame) -> OrdinalFit:
     table.index.name = "term"
     if not np.isfinite(table[["std_err", "p_value"]].to_numpy()).all():
         notes.insert(0, "standard errors not finite (near-separation): read the coefficients with care")
+    notes.append("answers are treated as independent (no participant random effect)")
     cuts = np.asarray(result.params[len(names):], dtype=float)
     thresholds = list(np.concatenate([cuts[:1], cuts[:1] + np.cumsum(np.exp(cuts[1:]))]))
     return OrdinalFit(True, "; ".join(notes), n, names, table, thresholds)
@@ -418,16 +419,18 @@ def plain_summary(analysis: Analysis) -> list[str]:
     lines = [f"{analysis.n_participants} participants gave {analysis.n_answers} answers about "
              f"{analysis.n_gaits} gaits (studies: {', '.join(analysis.studies)})."]
     for question, r in analysis.recognition.items():
-        verdict = ("more often than chance" if r.p_value < 0.05 and r.accuracy > r.chance
-                   else "less often than chance" if r.p_value < 0.05
-                   else "not distinguishably from chance")
+        tested_share = r.k / r.test_n if r.test_n else float("nan")
+        verdict = ("they recognized their own gait more often than chance" if r.p_value < 0.05
+                   and tested_share > r.chance
+                   else "they preferred their own gait less often than chance" if r.p_value < 0.05
+                   else "their recognition is not distinguishable from chance")
         lines.append(
             f"{question} ({QUESTIONS[question]!r}): participants preferred their own gait (recoded 1-3) in "
             f"{r.k} of {r.n} answers, {_percent(r.accuracy)} (95 % Wilson interval {_percent(r.interval[0])} to "
             f"{_percent(r.interval[1])}); {r.n_strongest} answers ({_percent(r.share_strongest)}) were the "
             f"strongest, 'own much better'. Against the null of {r.null_description} (chance "
             f"{_percent(r.chance)}, {r.test_n} answers tested), an exact {r.alternative} binomial test gives "
-            f"{_p(r.p_value)}: they recognized their gait {verdict}.")
+            f"{_p(r.p_value)}: {verdict}.")
     for question, effect in analysis.reference.items():
         if effect.method == "none":
             lines.append(f"{question}: whether recognition depends on the reference gait could not be tested "

@@ -110,3 +110,13 @@ def test_the_installed_command_prints_no_traceback(tmp_path):
                              "-o", str(tmp_path / "out")], capture_output=True, text=True, timeout=120)
     assert result.returncode == 2
     assert result.stderr.strip() == f"gaitweb: error: {bad}:2: column 'own_side' 'middle' is not 'left' or 'right'"
+
+
+def test_power_command(tmp_path, capsys):
+    code, _, err = gaitweb(capsys, "simulate", "power", "--participants", "10,x")
+    assert code == 2 and "--participants: '10,x' is not a comma-separated list" in err
+    curve = tmp_path / "power.csv"
+    code, out, err = gaitweb(capsys, "simulate", "power", "--participants", "12,30", "--features", "params",
+                             "--repeats", "1", "-o", str(curve))
+    assert code == 0, err
+    assert "f1_macro" in out and curve.read_text().count("\n") == 3
