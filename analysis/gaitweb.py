@@ -164,9 +164,11 @@ class GaitWeb:
 
     @classmethod
     def from_responses_csv(cls, path: str | os.PathLike) -> GaitWeb:
-        """Read a tidy responses CSV (one row per answer; see docs/responses-csv.md)."""
+        """Read a tidy responses CSV (one row per answer; see docs/responses-csv.md) or an exported edge CSV."""
         path = Path(path)
         table, where = _read_csv(path)
+        if {"raw_q1", "raw_q2"} & set(table.columns):
+            return cls._from_edge_table(table, where, path)
         return cls.from_answers(table, where, source=f"{path}:1", default_study=path.stem)
 
     @classmethod
@@ -216,10 +218,7 @@ class GaitWeb:
         if suffix in (".graphml", ".xml"):
             return cls._from_graphml(path)
         if suffix in (".csv", ".tsv", ".txt"):
-            table, where = _read_csv(path)
-            if {"raw_q1", "raw_q2"} & set(table.columns):
-                return cls._from_edge_table(table, where, path)
-            return cls.from_answers(table, where, source=f"{path}:1", default_study=path.stem)
+            return cls.from_responses_csv(path)
         raise GaitwebError(f"{path}: unknown gait-web format {suffix!r} (use .csv, .json or .graphml)")
 
     @classmethod
