@@ -43,10 +43,11 @@ import numpy as np
 import pandas as pd
 from numpy.lib.stride_tricks import sliding_window_view
 from scipy.interpolate import interp1d
+from scipy.ndimage import uniform_filter1d
 
 from ..errors import GaitwebError, MotionFormatError
 from ..filters import fill_gaps, true_runs
-from ..frames import body_facing, to_walker_frame
+from ..frames import WALKING_SPEED, body_facing, to_walker_frame
 from ..motion import INFERRED, NOT_TRACKED, TRACKED, Motion
 from ..names import CANONICAL_JOINTS, canonical_name, normalize
 from ..skeleton import Skeleton
@@ -950,12 +951,14 @@ def _mirror_permutation(skeleton: Skeleton) -> np.ndarray:
 def _undo_back_view(walker: Motion) -> Motion:
     """Kinect fits its skeleton as if the person faced the sensor: walking away, the labels come out
     mirrored (the body "faces" backwards). When the hip/shoulder facing opposes the walking direction in
-    most frames, swap left and right back, with a warning."""
+    most frames of at least a second of walking, swap left and right back, with a warning."""
     facing = body_facing(walker, np.array([0.0, 1.0, 0.0]))
     heading = np.asarray(walker.meta["heading"])
     agreement = np.sum(facing * np.stack([np.sin(heading), 0 * heading, np.cos(heading)], axis=1), axis=1)
-    agreement = agreement[np.isfinite(agreement)]
-    if len(agreement) == 0 or np.mean(agreement < -0.5) < BACK_VIEW_FRACTION:
+    pelvis = uniform_filter1d(walker.pelvis_trajectory()[:, [0, 2]], max(3, int(round(walker.fps))), axis=0)
+    walking = np.linalg.norm(np.gradient(pelvis, axis=0), axis=1) * walker.fps > WALKING_SPEED
+    agreement = agreement[np.isfinite(agreement) & walking]
+    if len(agreement) < walker.fps or np.mean(agreement < -0.5) < BACK_VIEW_FRACTION:
         return walker
     perm = _mirror_permutation(walker.skeleton)
     positions = walker.positions[:, perm]
