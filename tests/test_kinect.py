@@ -446,6 +446,14 @@ def test_tracking_states_written_as_sdk_names(tmp_path):
     assert np.array_equal(ours, tracking)
 
 
+def test_millimetre_tables_are_converted_to_metres(tmp_path):
+    camera = to_camera(synthetic_walk(duration=2.0))
+    metres = read_kinect(write_wide(tmp_path / "m.csv", camera), walker_frame=False)[0]
+    millimetres = read_kinect(write_wide(tmp_path / "mm.csv", camera * 1000.0), walker_frame=False)[0]
+    assert np.allclose(millimetres.positions, metres.positions, atol=1e-9)
+    assert any("read as mm" in w for w in millimetres.warnings)
+
+
 def test_irregular_timestamps_are_resampled(tmp_path):
     camera = to_camera(synthetic_walk(duration=3.0))
     path = write_wide(tmp_path / "t.csv", camera)
