@@ -108,7 +108,7 @@ def render_trial(spec: Mapping, out_path: Path, context: RenderContext) -> None:
         halves = [Path(scratch) / "left.mp4", Path(scratch) / "right.mp4"]
         for side, half in zip((left, right), halves, strict=True):
             clips.render_clip(motion_of(side), avatar_of(side["avatar"]), half, settings, poster=None)
-        video.compose_side_by_side(halves[0], halves[1], out_path, "pad", None)
+        video.compose_side_by_side(halves[0], halves[1], out_path, timing="pad")
 
 
 def recoded_and_labels(tidy: pd.DataFrame) -> pd.DataFrame:
@@ -126,12 +126,15 @@ def recoded_and_labels(tidy: pd.DataFrame) -> pd.DataFrame:
 
 def gaitweb(records: Iterable[Mapping[str, object]], study: str) -> GaitWeb:
     """The gait-web of a study's section-2 answers."""
+    records = list(records)
+    if not records:
+        raise GaitwebError(f"study {study!r}: no answers to section-2 pairs yet, so no gait-web")
     return GaitWeb.from_records(records, study=study)
 
 
-def train_model(web: GaitWeb, walks: Mapping[str, tuple[str, str | None]], out_dir: Path) -> dict:
+def train_model(web: GaitWeb, walks: Mapping[str, tuple[str, str | None]], out_dir: Path) -> tuple[Path, dict]:
     """Train the analysis wing's pair classifier on the web's labels and each subject's walk; returns the
-    model card. The walks are linked into a scratch folder under the subjects' codes, as it expects."""
+    new model version's folder (under ``out_dir``) and its card. The walks are linked into a scratch folder under the subjects' codes, as it expects."""
     from analysis import models
 
     with tempfile.TemporaryDirectory(prefix="gaitweb-train-") as scratch:
@@ -143,4 +146,5 @@ def train_model(web: GaitWeb, walks: Mapping[str, tuple[str, str | None]], out_d
             (motions / f"{code}{Path(walk).suffix}").symlink_to(Path(walk).resolve())
             if asf:
                 (motions / Path(asf).name).symlink_to(Path(asf).resolve())
-        return models.train([web_path], motions, out_dir).card
+        result = models.train([web_path], motions, out_dir)
+        return result.model_dir, result.card

@@ -264,13 +264,13 @@ def train(study_id: int):
     s = db.session()
     records = exports.gaitweb_records(exports.tidy_responses(s, study))
     walks = {p.code: (p.walk_path, (p.walk_report or {}).get("asf")) for p in study.participants if p.walk_path}
-    out = Path(current_app.config["DATA_DIR"]) / "models" / f"study-{study.id}-{len(study.participants)}.joblib"
-    out.parent.mkdir(parents=True, exist_ok=True)
+    versions = Path(current_app.config["DATA_DIR"]) / "models" / f"study-{study.id}"
     try:
-        card = pipeline.train_model(pipeline.gaitweb(records.to_dict("records"), study.name), walks, out)
+        model_dir, card = pipeline.train_model(pipeline.gaitweb(records.to_dict("records"), study.name), walks,
+                                               versions)
     except GaitwebError as err:
         return study_page_error(study_id, [str(err)])
-    s.add(ModelCard(study_id=study.id, path=str(out), card=card))
+    s.add(ModelCard(study_id=study.id, path=str(model_dir), card=card))
     s.commit()
     return redirect(url_for(".study_page", study_id=study_id))
 

@@ -1,0 +1,86 @@
+"""The study's doorway to the other wings with real data: a trial rendered by the renderer from real
+walks on the participant's avatar, and the "train model" action through the analysis wing."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+from pathlib import Path
+
+import pytest
+from sqlalchemy import select
+from study_support import csrf_of, make_config
+
+from renderer.scene import RenderSettings
+from study import create_app, db, operations, pipeline
+from study.models import ModelCard, Participant, Response, Study, Trial
+
+CMU = "mocap/cmu_mb_bvh_01-09"
+WALKS = {"S02": "02_01.bvh", "S02b": "02_02.bvh", "S05": "05_01.bvh", "S06": "06_01.bvh", "S07": "07_01.bvh",
+         "S07b": "07_02.bvh", "S07c": "07_04.bvh", "S08": "08_01.bvh", "S08b": "08_02.bvh"}
+
+
+@pytest.mark.render
+@pytest.mark.slow
+def test_a_trial_is_rendered_from_real_walks_on_two_avatars(tmp_path, shared_data):
+    walks = {"A": (str(shared_data / CMU / "07_01.bvh"), None), "B": (str(shared_data / CMU / "08_01.bvh"), None)}
+    context = pipeline.RenderContext(walks=walks, avatars={"A": {"gender": "female", "height": 1.62}, "B": {}},
+                                     cycles_per_clip=1)
+    out = tmp_path / "pair.mp4"
+    pipeline.render_trial({"left": {"gait": "A", "avatar": "A", "clip": 1},
+                           "right": {"gait": "A", "avatar": "generic", "clip": 1}}, out, context)
+    probe = json.loads(subprocess.run(["ffprobe", "-v", "error", "-show_streams", "-of", "json", str(out)],
+                                      capture_output=True, text=True, check=True).stdout)["streams"][0]
+    settings = RenderSettings()
+    assert probe["codec_name"] == "h264"
+    assert (probe["width"], probe["height"]) == (2 * settings.width, settings.height)  # left | right
+    assert 0.5 < float(probe["duration"]) < 3.0  # one gait cycle of a real walk
+
+
+@pytest.mark.slow
+def test_train_model_action_shows_the_model_card(tmp_path, shared_data):
+    app = create_app(make_config(tmp_path))
+    with app.app_context():
+        s = db.session()
+        operations.create_admin(s, "alice", "correct horse battery")
+        study = operations.create_study(s, {"name": "cmu", "n_2afc_pairs": 0, "same_gender": "no"})
+        operations.import_participants(s, study, "code,gender\n" + "".join(f"{c},male\n" for c in WALKS), "p.csv")
+        for person in study.participants:
+            person.walk_path = str(shared_data / CMU / WALKS[person.code])
+            person.walk_hash = f"walk-{person.code}"
+        s.commit()
+        operations.plan(s, study)
+        for n, trial in enumerate(s.scalars(select(Trial))):  # answers as if every participant had finished
+            for q in ("q1", "q2"):
+                s.add(Response(participant_id=trial.participant_id, trial_id=trial.id, question=q,
+                               value=2 if n % 3 else 6, idempotency_key=f"seeded-{trial.id}-{q}"))
+        s.commit()
+        study_id = study.id
+    client = app.test_client()
+    token = csrf_of(client.get("/r/login").text)
+    client.post("/r/login", data={"username": "alice", "password": "correct horse battery", "csrf_token": token})
+    response = client.post(f"/r/studies/{study_id}/train", data={"csrf_token": csrf_of(client.get("/r/").text)})
+    assert response.status_code == 302
+    with app.app_context():
+        card = db.session().scalar(select(ModelCard))
+        assert card.card["counts"]["gaits"] == 9 and card.card["counts"]["pairs"] == 72
+        assert Path(card.path).exists()
+    page = client.get(f"/r/studies/{study_id}")
+    assert "Model card" in page.text and "counts" in page.text
+
+
+def test_train_with_too_few_gaits_says_why(tmp_path):
+    app = create_app(make_config(tmp_path))
+    with app.app_context():
+        s = db.session()
+        operations.create_admin(s, "alice", "correct horse battery")
+        study = operations.create_study(s, {"name": "tiny"})
+    client = app.test_client()
+    token = csrf_of(client.get("/r/login").text)
+    client.post("/r/login", data={"username": "alice", "password": "correct horse battery", "csrf_token": token})
+    response = client.post(f"/r/studies/{study.id}/train", data={"csrf_token": csrf_of(client.get("/r/").text)})
+    assert response.status_code == 400 and "no answers to section-2 pairs yet" in response.text
+    with app.app_context():
+        assert db.session().scalar(select(ModelCard)) is None and db.session().scalar(select(Study.id)) == study.id
+        assert not db.session().scalar(select(Participant))
+    assert not list(Path(app.config["DATA_DIR"]).glob("models/*"))
