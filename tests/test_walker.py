@@ -147,3 +147,78 @@ def test_params_object_and_seed_give_the_same_walk():
     assert generate_walker(p, duration_s=2.0).content_hash() == generate_walker(11, duration_s=2.0).content_hash()
     asym = generate_walker(with_changes(p, asymmetry=0.15), duration_s=2.0)
     assert asym.content_hash() != generate_walker(p, duration_s=2.0).content_hash()
+
+
+# ----------------------------------------------------------------------------- Kinect-like noise model
+def test_kinect_capture_has_the_v2_body_at_30_hz(walkers):
+    from motion.noise import KINECT_V2_JOINTS, kinect_capture
+
+    walk = walkers[1]
+    capture = kinect_capture(walk, seed=3)
+    assert capture.format == "kinect-v2" and capture.fps == 30.0 and not capture.is_rotational
+    assert capture.skeleton.names == [n for n, _ in KINECT_V2_JOINTS] and len(capture.skeleton.names) == 25
+    assert capture.n_frames == int(walk.duration * 30) + 1
+    assert set(np.unique(capture.tracking)) == {0, 1, 2}
+    assert 0.002 < (capture.tracking == 0).mean() < 0.05 and 0.005 < (capture.tracking == 1).mean() < 0.1
+    sk = capture.skeleton
+    hips_kinect = np.linalg.norm(capture.joint("HipLeft") - capture.joint("HipRight"), axis=1).mean()
+    hips_mocap = np.linalg.norm(walk.joint("LeftUpLeg") - walk.joint("RightUpLeg"), axis=1).mean()
+    assert hips_kinect > 1.2 * hips_mocap                                   # Kinect hips sit wider
+    assert sk.has("pelvis", "left_ankle", "left_toe", "right_wrist", "head")
+
+
+def test_kinect_jitter_is_correlated_and_sized_as_asked(walkers):
+    from motion.noise import kinect_body, kinect_capture
+
+    walk = walkers[2]
+    capture = kinect_capture(walk, seed=1, jitter_m=0.02, dropout_rate=0.0, inferred_rate=0.0)
+    _, clean = kinect_body(walk.resampled(30.0))
+    error = capture.positions - clean
+    torso = [capture.skeleton.index(n) for n in ("SpineBase", "SpineMid", "SpineShoulder", "Neck", "Head")]
+    assert np.std(error[:, torso]) == pytest.approx(0.02, rel=0.2)
+    e = error[:, torso].reshape(len(error), -1)
+    lag1 = np.mean([np.corrcoef(e[1:, k], e[:-1, k])[0, 1] for k in range(e.shape[1])])
+    assert lag1 == pytest.approx(np.exp(-1 / (30 * 0.1)), abs=0.1)       # AR(1), 0.1 s correlation time
+    assert (capture.tracking == 2).all()
+    again = kinect_capture(walk, seed=1, jitter_m=0.02, dropout_rate=0.0, inferred_rate=0.0)
+    assert np.array_equal(again.positions, capture.positions)               # seeded
+
+
+def test_kinect_dropouts_freeze_or_vanish(walkers):
+    from motion.noise import kinect_capture
+
+    walk = walkers[0]
+    frozen = kinect_capture(walk, seed=2, dropout_rate=0.5)
+    lost = frozen.tracking == 0
+    f, j = np.argwhere(lost[1:] & lost[:-1])[0] + [1, 0]
+    assert np.array_equal(frozen.positions[f, j], frozen.positions[f - 1, j])
+    vanished = kinect_capture(walk, seed=2, dropout_rate=0.5, dropout="nan")
+    assert np.isnan(vanished.positions[vanished.tracking == 0]).all()
+    assert not np.isnan(vanished.positions[vanished.tracking > 0]).any()
+    with pytest.raises(GaitwebError, match="dropout"):
+        kinect_capture(walk, dropout="blur")
+
+
+def test_camera_space_captures_read_back_into_the_walker_frame(walkers, tmp_path):
+    from motion.formats.kinect import read_kinect
+    from motion.noise import Camera, kinect_capture, write_kinect_csv
+
+    walk = walkers[3]
+    side = kinect_capture(walk, seed=4, camera="side")
+    assert side.meta["space"] == "camera"
+    depth = side.joint("SpineBase")[:, 2]
+    assert np.all((depth > 3.5) & (depth < 4.5))                  # 4 m to the side, walking across the view
+    assert np.ptp(side.joint("SpineBase")[:, 0]) > 3.0
+    write_kinect_csv(side, tmp_path / "side.csv")
+    (back,) = read_kinect(tmp_path / "side.csv")[:1]
+    pelvis = back.pelvis_trajectory()
+    assert np.ptp(pelvis[:, 2]) > 2.5 and np.ptp(pelvis[:, 0]) < 0.3     # +Z along the walk again
+    assert np.nanmedian(pelvis[:, 1]) == pytest.approx(walk.pelvis_trajectory()[:, 1].mean(), abs=0.1)
+    # a camera straight ahead that the walker comes too close to: the legs leave the view
+    close = Camera(position=(0.0, 0.8, 5.0), target=(0.0, 0.7, 0.0))
+    near = kinect_capture(walk, seed=4, camera=close)
+    ankle = near.skeleton.index("AnkleLeft")
+    distance = near.joint("SpineBase")[:, 2]
+    assert (near.tracking[distance < 1.0, ankle] == 0).all() and (near.tracking[distance > 2.5, ankle] > 0).mean() > 0.9
+    with pytest.raises(GaitwebError, match="preset"):
+        kinect_capture(walk, camera="ceiling")
