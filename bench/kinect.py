@@ -27,10 +27,33 @@ import pandas as pd  # noqa: E402
 
 from motion.formats.kinect import read_kinect  # noqa: E402
 
-V2 = ["SpineBase", "SpineMid", "Neck", "Head", "ShoulderLeft", "ElbowLeft", "WristLeft", "HandLeft", "ShoulderRight",
-      "ElbowRight", "WristRight", "HandRight", "HipLeft", "KneeLeft", "AnkleLeft", "FootLeft", "HipRight",
-      "KneeRight", "AnkleRight", "FootRight", "SpineShoulder", "HandTipLeft", "ThumbLeft", "HandTipRight",
-      "ThumbRight"]
+V2 = [
+    "SpineBase",
+    "SpineMid",
+    "Neck",
+    "Head",
+    "ShoulderLeft",
+    "ElbowLeft",
+    "WristLeft",
+    "HandLeft",
+    "ShoulderRight",
+    "ElbowRight",
+    "WristRight",
+    "HandRight",
+    "HipLeft",
+    "KneeLeft",
+    "AnkleLeft",
+    "FootLeft",
+    "HipRight",
+    "KneeRight",
+    "AnkleRight",
+    "FootRight",
+    "SpineShoulder",
+    "HandTipLeft",
+    "ThumbLeft",
+    "HandTipRight",
+    "ThumbRight",
+]
 
 
 def synthetic_capture(path: Path, frames: int) -> Path:
@@ -69,8 +92,10 @@ def row(label: str, files: list[Path], repeat: int) -> None:
     pandas = best(baseline, repeat)
     parse = best(lambda: [read_kinect(f, clean=False, walker_frame=False) for f in files], repeat)
     full = best(lambda: [read_kinect(f) for f in files], repeat)
-    print(f"{label:38s} pandas {pandas:7.3f} s | parse {parse:7.3f} s ({parse / pandas:5.1f}x) | "
-          f"full {full:7.3f} s ({full / pandas:5.1f}x)")
+    print(
+        f"{label:38s} pandas {pandas:7.3f} s | parse {parse:7.3f} s ({parse / pandas:5.1f}x) | "
+        f"full {full:7.3f} s ({full / pandas:5.1f}x)"
+    )
 
 
 def main() -> None:
@@ -83,8 +108,13 @@ def main() -> None:
         row(f"synthetic v2, {args.frames} frames x 25 joints", [path], args.repeat)
     real = _HERE.parent.parent / "shared" / "data" / "kinect"
     if real.is_dir():
-        files = sorted([*real.glob("andersson_kinectgait/Person*/*.txt"), *real.glob("ucalgary_btlabs/*/*/*.csv"),
-                        *real.glob("gaitkinect_ranbernstein/*/*.skl")])
+        files = sorted(
+            [
+                *real.glob("andersson_kinectgait/Person*/*.txt"),
+                *real.glob("ucalgary_btlabs/*/*/*.csv"),
+                *real.glob("gaitkinect_ranbernstein/*/*.skl"),
+            ]
+        )
         row(f"{len(files)} real Kinect files", files, args.repeat)
 
 

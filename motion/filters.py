@@ -60,8 +60,10 @@ def lowpass(motion: Motion, cutoff_hz: float = 6.0, order: int = 4) -> Motion:
     """
     nyquist = motion.fps / 2
     if not 0 < cutoff_hz < nyquist:
-        raise GaitwebError(f"low-pass cutoff must be between 0 and the Nyquist frequency {nyquist:g} Hz, "
-                           f"got {cutoff_hz:g} Hz")
+        raise GaitwebError(
+            f"low-pass cutoff must be between 0 and the Nyquist frequency {nyquist:g} Hz, "
+            f"got {cutoff_hz:g} Hz"
+        )
     if order < 1:
         raise GaitwebError(f"low-pass filter order must be at least 1, got {order}")
     if motion.n_frames < 3:
@@ -80,7 +82,9 @@ def lowpass(motion: Motion, cutoff_hz: float = 6.0, order: int = 4) -> Motion:
     root = _lowpass_columns(motion.root_positions, sos)
     local = None
     if motion.local_translations is not None:
-        local = _lowpass_columns(motion.local_translations.reshape(F, -1), sos).reshape(motion.local_translations.shape)
+        local = _lowpass_columns(motion.local_translations.reshape(F, -1), sos).reshape(
+            motion.local_translations.shape
+        )
     return motion.copy(rotations=quats, root_positions=root, local_translations=local, meta=meta)
 
 
@@ -119,8 +123,9 @@ def true_runs(mask: np.ndarray) -> list[tuple[int, int]]:
     return list(zip(np.flatnonzero(edges == 1), np.flatnonzero(edges == -1), strict=True))
 
 
-def _fill_array(values: np.ndarray, missing: np.ndarray, max_frames: int, fps: float,
-                names: list[str]) -> tuple[np.ndarray, list[tuple[int, int, int]], list[str]]:
+def _fill_array(
+    values: np.ndarray, missing: np.ndarray, max_frames: int, fps: float, names: list[str]
+) -> tuple[np.ndarray, list[tuple[int, int, int]], list[str]]:
     """Fill the short inner gaps of ``values`` (F, K, D) where ``missing`` (F, K); returns the filled
     array, the filled runs (k, start, stop) and a description of the runs left alone."""
     values = values.copy()
@@ -166,8 +171,9 @@ def fill_gaps(motion: Motion, max_gap_s: float = 0.2) -> Motion:
         result = motion.copy(positions=positions, tracking=tracking, meta=meta)
     else:
         root = motion.root_positions[:, None]
-        root, filled_root, left_root = _fill_array(root, np.isnan(root).any(axis=2), max_frames, motion.fps,
-                                                   ["root position"])
+        root, filled_root, left_root = _fill_array(
+            root, np.isnan(root).any(axis=2), max_frames, motion.fps, ["root position"]
+        )
         quats = align_hemispheres(motion.rotations)
         quats, filled, left = _fill_array(quats, np.isnan(quats).any(axis=2), max_frames, motion.fps, names)
         quats /= np.linalg.norm(quats, axis=-1, keepdims=True)
@@ -177,6 +183,7 @@ def fill_gaps(motion: Motion, max_gap_s: float = 0.2) -> Motion:
         result.warnings.append(f"filled {len(filled)} gap(s) of at most {max_gap_s:g} s by interpolation")
     if left:
         shown = "; ".join(left[:6]) + (f"; … {len(left) - 6} more" if len(left) > 6 else "")
-        result.warnings.append(f"left {len(left)} gap(s) unfilled (longer than {max_gap_s:g} s or at an end): "
-                               f"{shown}")
+        result.warnings.append(
+            f"left {len(left)} gap(s) unfilled (longer than {max_gap_s:g} s or at an end): {shown}"
+        )
     return result

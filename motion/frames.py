@@ -24,8 +24,9 @@ from scipy.spatial.transform import Rotation
 
 from .errors import MissingJointsError, NotEnoughDataError
 from .motion import NOT_TRACKED, Motion
+from .skeleton import Skeleton
 
-PRIOR_WEIGHT_M2 = 0.02 ** 2  # how strongly the floor normal is pulled towards the body's up (m²)
+PRIOR_WEIGHT_M2 = 0.02**2  # how strongly the floor normal is pulled towards the body's up (m²)
 STANDING_SPEED = 0.15  # m/s below which the walker is taken to stand and the heading comes from the body
 MAX_TILT_FROM_BODY_DEG = 25.0  # a floor normal farther than this from the body's up is rejected
 WALKING_SPEED = 0.4  # m/s over the stance foot needed to call the sensor a follower
@@ -183,11 +184,17 @@ def walking_progress(motion: Motion, up: np.ndarray) -> Progress:
     rel_velocity[~same] = np.nan
     rel_velocity = _nan_smooth(rel_velocity, stride)
     pelvis_speed = float(np.nanmedian(np.linalg.norm(pelvis_velocity, axis=1)))
-    relative_speed = float(np.nanmedian(np.linalg.norm(rel_velocity, axis=1))) if np.isfinite(rel_velocity).any() else 0.0
+    rel_speeds = np.linalg.norm(rel_velocity, axis=1)
+    relative_speed = float(np.nanmedian(rel_speeds)) if np.isfinite(rel_speeds).any() else 0.0
     follows = relative_speed > WALKING_SPEED and pelvis_speed < FOLLOWING_RATIO * relative_speed
     velocity = rel_velocity if follows else pelvis_velocity
-    return Progress(velocity=np.nan_to_num(velocity), facing=body_facing(motion, up), sensor_follows=follows,
-                    pelvis_speed=pelvis_speed, relative_speed=relative_speed)
+    return Progress(
+        velocity=np.nan_to_num(velocity),
+        facing=body_facing(motion, up),
+        sensor_follows=follows,
+        pelvis_speed=pelvis_speed,
+        relative_speed=relative_speed,
+    )
 
 
 def _heading_vectors(progress: Progress) -> np.ndarray:
@@ -198,7 +205,8 @@ def _heading_vectors(progress: Progress) -> np.ndarray:
     facing = progress.facing
     if np.isfinite(facing).any() and (speed >= STANDING_SPEED).any():
         # Kinect's left/right labels can flip the facing; orient it like the walking direction seen.
-        sign = np.sign(np.nansum(np.sum(facing[speed >= STANDING_SPEED] * moving[speed >= STANDING_SPEED], axis=1)))
+        walking = speed >= STANDING_SPEED
+        sign = np.sign(np.nansum(np.sum(facing[walking] * moving[walking], axis=1)))
         facing = facing * (sign or 1.0)
     heading = np.where((speed >= STANDING_SPEED)[:, None], moving, facing)
     return _fill_forward_back(heading)
@@ -230,7 +238,7 @@ def to_walker_frame(motion: Motion, floor: Floor | None = None) -> Motion:
     initial walking direction is +Z, moved so the floor under the first-frame pelvis is the origin.
 
     When the sensor follows the walker (turntable) the ground translation it did not see is rebuilt by
-    integrating the pelvis's motion relative to the stance foot, and a warning says so. ``meta`` gains
+    keeping the stance foot still (see ``_foot_locked_drift``), and a warning says so. ``meta`` gains
     ``heading`` (per-frame, radians), ``floor_normal_camera``, ``sensor_position`` (the camera origin in the
     walker frame at the first frame), ``floor_rms_m`` and ``sensor_follows_walker``.
     """
@@ -247,13 +255,19 @@ def to_walker_frame(motion: Motion, floor: Floor | None = None) -> Motion:
     path = _nan_smooth(_fill_forward_back(pelvis), stride)[:, [0, 2]]  # sway and jitter averaged out
     net = path[-1] - path[0]
     length = float(np.sum(np.linalg.norm(np.diff(path, axis=0), axis=1)))
-    if not progress.sensor_follows and np.linalg.norm(net) > 1.0 and np.linalg.norm(net) > STRAIGHTNESS * length:
+    if (
+        not progress.sensor_follows
+        and np.linalg.norm(net) > 1.0
+        and np.linalg.norm(net) > STRAIGHTNESS * length
+    ):
         main = np.array([net[0], 0.0, net[1]])  # a straight walk: the pelvis path's direction
     else:
         main = np.nanmean(headings[window], axis=0)
     if not np.isfinite(main).all() or np.linalg.norm(main[[0, 2]]) < 1e-9:
-        raise NotEnoughDataError("cannot tell the walking direction: the pelvis does not move and the "
-                                 "hip/shoulder lines are missing")
+        raise NotEnoughDataError(
+            "cannot tell the walking direction: the pelvis does not move and the "
+            "hip/shoulder lines are missing"
+        )
     yaw = Rotation.from_euler("y", -np.arctan2(main[0], main[2]))
     start = yaw.apply(_fill_forward_back(pelvis)[0])
     shift = np.array([-start[0], 0.0, -start[2]])
@@ -261,18 +275,26 @@ def to_walker_frame(motion: Motion, floor: Floor | None = None) -> Motion:
     headings = yaw.apply(headings)
     if progress.sensor_follows and walker.positions is not None:
         walker = walker.copy(positions=walker.positions + _foot_locked_drift(walker)[:, None, :])
-        warnings.append(f"the sensor followed the walker (pelvis {progress.pelvis_speed:.2f} m/s in view vs "
-                        f"{progress.relative_speed:.2f} m/s over the stance foot): ground translation rebuilt "
-                        "from the stance foot")
-    sensor = yaw.apply(level.apply(np.zeros(3)) - np.array([0.0, floor.offset, 0.0])) + shift
+        warnings.append(
+            f"the sensor followed the walker (pelvis {progress.pelvis_speed:.2f} m/s in view vs "
+            f"{progress.relative_speed:.2f} m/s over the stance foot): ground translation rebuilt "
+            "from the stance foot"
+        )
+    sensor = yaw.apply([0.0, -floor.offset, 0.0]) + shift  # the camera origin, moved like the data
     skeleton = motion.skeleton
     if motion.positions is not None:  # position data: keep the rest offsets in the same frame as the data
-        skeleton = type(skeleton)(skeleton.names, skeleton.parents.copy(), (yaw * level).apply(skeleton.offsets),
-                                  dict(skeleton.end_sites))
+        offsets = (yaw * level).apply(skeleton.offsets)
+        offsets[0] = np.nanmedian(walker.positions[:, 0], axis=0)
+        skeleton = Skeleton(skeleton.names, skeleton.parents.copy(), offsets, dict(skeleton.end_sites))
     meta = dict(walker.meta)
-    meta.update(space="walker", heading=np.arctan2(headings[:, 0], headings[:, 2]).tolist(),
-                floor_normal_camera=floor.normal.tolist(), floor_rms_m=floor.rms,
-                sensor_position=sensor.tolist(), sensor_follows_walker=bool(progress.sensor_follows))
+    meta.update(
+        space="walker",
+        heading=np.arctan2(headings[:, 0], headings[:, 2]).tolist(),
+        floor_normal_camera=floor.normal.tolist(),
+        floor_rms_m=floor.rms,
+        sensor_position=sensor.tolist(),
+        sensor_follows_walker=bool(progress.sensor_follows),
+    )
     result = walker.copy(skeleton=skeleton, meta=meta)
     result.warnings.extend(warnings)
     return result

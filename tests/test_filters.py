@@ -21,7 +21,9 @@ def chain(frames: int, fps: float = 30.0, seed: int = 0) -> Motion:
     ankle = knee + np.array([0.0, -0.42, 0.0])
     clean = np.stack([root, knee, ankle], axis=1)
     noisy = clean + rng.normal(0, 0.01, clean.shape)
-    skeleton = Skeleton(["Hips", "LeftKnee", "LeftAnkle"], [-1, 0, 1], [[0, 1, 0], [0, -0.45, 0], [0, -0.42, 0]])
+    skeleton = Skeleton(
+        ["Hips", "LeftKnee", "LeftAnkle"], [-1, 0, 1], [[0, 1, 0], [0, -0.45, 0], [0, -0.42, 0]]
+    )
     m = Motion(skeleton, fps, positions=noisy, tracking=np.full((frames, 3), TRACKED))
     m.meta["clean"] = clean
     return m

@@ -27,14 +27,37 @@ KINECT = "kinect"
 
 def kinect_files(root: Path) -> list[Path]:
     folder = root / KINECT
-    return sorted([*folder.glob("andersson_kinectgait/Person*/*.txt"), *folder.glob("ucalgary_btlabs/*/*/*.csv"),
-                   *folder.glob("gaitkinect_ranbernstein/*/*.skl")])
+    return sorted(
+        [
+            *folder.glob("andersson_kinectgait/Person*/*.txt"),
+            *folder.glob("ucalgary_btlabs/*/*/*.csv"),
+            *folder.glob("gaitkinect_ranbernstein/*/*.skl"),
+        ]
+    )
 
 
 # ----------------------------------------------------------------------------- synthetic walks
-V2_NAMES = ["SpineBase", "SpineMid", "SpineShoulder", "Neck", "Head", "ShoulderLeft", "ElbowLeft", "WristLeft",
-            "ShoulderRight", "ElbowRight", "WristRight", "HipLeft", "KneeLeft", "AnkleLeft", "FootLeft",
-            "HipRight", "KneeRight", "AnkleRight", "FootRight"]
+V2_NAMES = [
+    "SpineBase",
+    "SpineMid",
+    "SpineShoulder",
+    "Neck",
+    "Head",
+    "ShoulderLeft",
+    "ElbowLeft",
+    "WristLeft",
+    "ShoulderRight",
+    "ElbowRight",
+    "WristRight",
+    "HipLeft",
+    "KneeLeft",
+    "AnkleLeft",
+    "FootLeft",
+    "HipRight",
+    "KneeRight",
+    "AnkleRight",
+    "FootRight",
+]
 
 
 def two_bone_knee(hip: np.ndarray, ankle: np.ndarray, thigh: float = 0.48, shin: float = 0.46) -> np.ndarray:
@@ -47,8 +70,13 @@ def two_bone_knee(hip: np.ndarray, ankle: np.ndarray, thigh: float = 0.48, shin:
     return hip + along * u + np.sqrt(np.maximum(thigh**2 - along**2, 0)) * w
 
 
-def synthetic_walk(duration: float = 4.0, fps: float = 30.0, speed: float = 1.2, period: float = 1.1,
-                   curve_radius: float | None = None) -> np.ndarray:
+def synthetic_walk(
+    duration: float = 4.0,
+    fps: float = 30.0,
+    speed: float = 1.2,
+    period: float = 1.1,
+    curve_radius: float | None = None,
+) -> np.ndarray:
     """(F, 19, 3) Kinect v2 joint positions of a walk in the walker frame (Y up, +Z forward, +X left, origin
     on the floor under the first-frame pelvis). Stance feet stay put on y = 0; with ``curve_radius`` the
     path bends to the left on a circle."""
@@ -57,9 +85,17 @@ def synthetic_walk(duration: float = 4.0, fps: float = 30.0, speed: float = 1.2,
     s = speed * t  # distance walked
     body = {}
     pelvis_h = 0.95 + 0.02 * np.cos(4 * np.pi * t / period)
-    local = {"SpineBase": (0, 0, 0), "SpineMid": (0, 0.25, 0), "SpineShoulder": (0, 0.5, 0), "Neck": (0, 0.58, 0),
-             "Head": (0, 0.72, 0.02), "ShoulderLeft": (0.18, 0.48, 0), "ShoulderRight": (-0.18, 0.48, 0),
-             "HipLeft": (0.09, -0.05, 0), "HipRight": (-0.09, -0.05, 0)}
+    local = {
+        "SpineBase": (0, 0, 0),
+        "SpineMid": (0, 0.25, 0),
+        "SpineShoulder": (0, 0.5, 0),
+        "Neck": (0, 0.58, 0),
+        "Head": (0, 0.72, 0.02),
+        "ShoulderLeft": (0.18, 0.48, 0),
+        "ShoulderRight": (-0.18, 0.48, 0),
+        "HipLeft": (0.09, -0.05, 0),
+        "HipRight": (-0.09, -0.05, 0),
+    }
     for name, (x, y, z) in local.items():
         body[name] = np.stack([np.full_like(t, x), pelvis_h + y, s + z], axis=1)
     for side, sign, phase in (("Left", 1, 0.0), ("Right", -1, 0.5)):
@@ -98,8 +134,13 @@ def to_camera(walker: np.ndarray, jitter: float = 0.003) -> np.ndarray:
     return moved + [0.2, -0.8, 7.0] + np.random.default_rng(11).normal(0, jitter, walker.shape)
 
 
-def write_wide(path: Path, positions: np.ndarray, fps: float = 30.0, tracking: np.ndarray | None = None,
-               names: list[str] = V2_NAMES) -> Path:
+def write_wide(
+    path: Path,
+    positions: np.ndarray,
+    fps: float = 30.0,
+    tracking: np.ndarray | None = None,
+    names: list[str] = V2_NAMES,
+) -> Path:
     columns = {"Time_ms": np.arange(len(positions)) * 1000.0 / fps}
     for j, name in enumerate(names):
         for a, axis in enumerate("XYZ"):
@@ -127,7 +168,9 @@ def test_every_real_kinect_file_parses_with_joints_mapped_by_name(shared_data):
             assert m.skeleton.names[0] == m.skeleton.names[m.skeleton.canonical["pelvis"]]
             assert m.fps > 15 and m.n_frames >= 15
             assert m.meta["space"] in ("walker", "camera")
-            legs = [m.skeleton.canonical[f"{s}_{p}"] for s in ("left", "right") for p in ("knee", "ankle", "toe")]
+            legs = [
+                m.skeleton.canonical[f"{s}_{p}"] for s in ("left", "right") for p in ("knee", "ankle", "toe")
+            ]
             assert np.isfinite(m.positions[:, legs]).mean() > 0.95, path
 
 
@@ -200,12 +243,17 @@ def test_ucalgary_grouped_header_shuffled_by_joint(shared_data, tmp_path):
     header, *rows = path.read_text().splitlines()
     cells = [c.strip() for c in header.split(",")]
     groups = [list(range(i, i + 3)) for i in range(0, 54, 3)]  # "<Joint> X", "Y", "Z" come in threes
-    order = [c for g in np.random.default_rng(3).permutation(len(groups)) for c in groups[g]] + list(range(54, 62))
+    order = [c for g in np.random.default_rng(3).permutation(len(groups)) for c in groups[g]] + list(
+        range(54, 62)
+    )
     lines = [",".join(cells[c] for c in order)]
     lines += [",".join(r.split(",")[c] for c in order) for r in rows]
     out = tmp_path / "shuffled.csv"
     out.write_text("\n".join(lines))
-    a, b = read_kinect(path, clean=False, walker_frame=False)[0], read_kinect(out, clean=False, walker_frame=False)[0]
+    a, b = (
+        read_kinect(path, clean=False, walker_frame=False)[0],
+        read_kinect(out, clean=False, walker_frame=False)[0],
+    )
     assert a.skeleton.names == b.skeleton.names and len(a.skeleton.names) == 18
     assert np.array_equal(a.positions, b.positions)
     assert "ShoulDX" in a.meta["ignored_columns"]
@@ -311,10 +359,13 @@ def test_andersson_turntable_walk_in_the_walker_frame(shared_data):
 
 
 # ----------------------------------------------------------------------------- pathologies
-@pytest.mark.parametrize("name, reason", [
-    ("sub11/Run1/subject11_Seq_1_Gen_F_GeometricPositions_N.csv", "pelvis jumped"),
-    ("sub3/Run2/subject3_Seq_2_Gen_F_GeometricPositions_N.csv", "pelvis jumped"),
-])
+@pytest.mark.parametrize(
+    "name, reason",
+    [
+        ("sub11/Run1/subject11_Seq_1_Gen_F_GeometricPositions_N.csv", "pelvis jumped"),
+        ("sub3/Run2/subject3_Seq_2_Gen_F_GeometricPositions_N.csv", "pelvis jumped"),
+    ],
+)
 def test_real_ucalgary_body_switch_is_flagged_and_cut(shared_data, name, reason):
     path = shared_data / KINECT / "ucalgary_btlabs" / name
     raw = read_kinect(path, clean=False, walker_frame=False)[0]
@@ -407,8 +458,10 @@ def test_all_zero_joints_are_reported_and_not_tracked(tmp_path):
 # ----------------------------------------------------------------------------- layouts and errors
 def test_json_form_round_trip(tmp_path):
     truth = synthetic_walk(duration=3.0) + np.random.default_rng(5).normal(0, 0.002, (90, 19, 3))
-    frames = [{"t": i / 30.0, "joints": {n: [*truth[i, j].tolist(), 2] for j, n in enumerate(V2_NAMES)}}
-              for i in range(len(truth))]
+    frames = [
+        {"t": i / 30.0, "joints": {n: [*truth[i, j].tolist(), 2] for j, n in enumerate(V2_NAMES)}}
+        for i in range(len(truth))
+    ]
     doc = {"sensor": "kinect-v2", "fps": 30, "space": "world", "frames": frames}
     path = tmp_path / "walk.json"
     path.write_text(json.dumps(doc))
@@ -477,22 +530,30 @@ def test_sniffing(shared_data):
 HEADER = "Time_ms,SpineBase_X,SpineBase_Y,SpineBase_Z,HipLeft_X,HipLeft_Y,HipLeft_Z"
 
 
-@pytest.mark.parametrize("text, match", [
-    ("", "empty"),
-    ("Time_ms,Foo,Bar\n0,1,2\n", r"no joint columns.*:1:|:1: no joint columns"),
-    (f"{HEADER}\n0,1,2,3,1,2,3\n33,1,2,abc,1,2,3\n", r":3: column 'SpineBase_Z': 'abc'"),
-    (f"{HEADER}\n0,1,2,3,1,2,3\n33,1,2,3,1\n", r":3: row has 5 cells"),
-    ("0,1,2,3,1,2,3\n33,1,2,3,1,2,3\n", r":1: no header row"),
-    (f"{HEADER}\n", r"header but no frames"),
-    ("Time_ms,SpineBase_X,SpineBase_Y,SpineBase_Z,KneeLeft_X,KneeLeft_Y\n0,1,2,3,1,2\n",
-     r":1: header: joint 'KneeLeft' has no Z column"),
-    ("Head;1;2;3\nNeck;1;2\n", r":2: expected Joint;x;y;z"),
-    ("Head;1;2;3\nNeck;1;2;x\n", r":2: joint 'Neck': 'x'"),
-    ("Head;1;2;3\nNeck;1;2;3\nHead;1;2;3\nSpine;1;2;3\nHead;1;2;3\nNeck;1;2;3\n", r":3: frame 2 lists the joints"),
-    ('{"frames": [{"joints": {"Head": [1, 2]}}]}', r"frames\[0\]\.joints\.Head"),
-    ('{"frames": [', "invalid JSON"),
-    (f"{HEADER}\n33,1,2,3,1,2,3\n0,1,2,3,1,2,3\n", r":3: time column 'Time_ms' goes backwards"),
-])
+@pytest.mark.parametrize(
+    "text, match",
+    [
+        ("", "empty"),
+        ("Time_ms,Foo,Bar\n0,1,2\n", r"no joint columns.*:1:|:1: no joint columns"),
+        (f"{HEADER}\n0,1,2,3,1,2,3\n33,1,2,abc,1,2,3\n", r":3: column 'SpineBase_Z': 'abc'"),
+        (f"{HEADER}\n0,1,2,3,1,2,3\n33,1,2,3,1\n", r":3: row has 5 cells"),
+        ("0,1,2,3,1,2,3\n33,1,2,3,1,2,3\n", r":1: no header row"),
+        (f"{HEADER}\n", r"header but no frames"),
+        (
+            "Time_ms,SpineBase_X,SpineBase_Y,SpineBase_Z,KneeLeft_X,KneeLeft_Y\n0,1,2,3,1,2\n",
+            r":1: header: joint 'KneeLeft' has no Z column",
+        ),
+        ("Head;1;2;3\nNeck;1;2\n", r":2: expected Joint;x;y;z"),
+        ("Head;1;2;3\nNeck;1;2;x\n", r":2: joint 'Neck': 'x'"),
+        (
+            "Head;1;2;3\nNeck;1;2;3\nHead;1;2;3\nSpine;1;2;3\nHead;1;2;3\nNeck;1;2;3\n",
+            r":3: frame 2 lists the joints",
+        ),
+        ('{"frames": [{"joints": {"Head": [1, 2]}}]}', r"frames\[0\]\.joints\.Head"),
+        ('{"frames": [', "invalid JSON"),
+        (f"{HEADER}\n33,1,2,3,1,2,3\n0,1,2,3,1,2,3\n", r":3: time column 'Time_ms' goes backwards"),
+    ],
+)
 def test_malformed_tables_name_file_and_line(tmp_path, text, match):
     path = tmp_path / "bad.csv"
     path.write_text(text)
@@ -508,9 +569,42 @@ def test_binary_junk_is_a_format_error(tmp_path):
         read_kinect(path)
 
 
-FRAGMENTS = st.sampled_from(["SpineBase", "HipLeft", "KneeLeft", "_X", "_Y", "_Z", " X", "_tracked", "timestamp",
-                             "Head", ";", ",", "\t", "\n", "\r\n", "0", "1", "2", "-0.5", "1e3", "nan", "inf",
-                             "abc", "{", "}", '"frames"', ":", "[", "]", " ", "Foot-Left", "2.5"])
+FRAGMENTS = st.sampled_from(
+    [
+        "SpineBase",
+        "HipLeft",
+        "KneeLeft",
+        "_X",
+        "_Y",
+        "_Z",
+        " X",
+        "_tracked",
+        "timestamp",
+        "Head",
+        ";",
+        ",",
+        "\t",
+        "\n",
+        "\r\n",
+        "0",
+        "1",
+        "2",
+        "-0.5",
+        "1e3",
+        "nan",
+        "inf",
+        "abc",
+        "{",
+        "}",
+        '"frames"',
+        ":",
+        "[",
+        "]",
+        " ",
+        "Foot-Left",
+        "2.5",
+    ]
+)
 
 
 @settings(max_examples=200, deadline=None, suppress_health_check=[HealthCheck.too_slow])
@@ -532,8 +626,11 @@ def test_fuzz_numeric_tables_parse_or_fail_cleanly(frames, seed):
     rng = np.random.default_rng(seed)
     values = rng.normal(0, 1, (frames, 6))
     values[rng.random(values.shape) < 0.1] = 0.0
-    text = HEADER + "\n" + "\n".join(",".join([str(i * 33)] + [f"{v:.4f}" for v in row])
-                                     for i, row in enumerate(values))
+    text = (
+        HEADER
+        + "\n"
+        + "\n".join(",".join([str(i * 33)] + [f"{v:.4f}" for v in row]) for i, row in enumerate(values))
+    )
     try:
         segments = parse_kinect(text, "num.csv")
     except MotionFormatError:

@@ -4,8 +4,8 @@ Layouts (columns are always matched by joint NAME through :func:`motion.names.ca
     wide    CSV/TSV/semicolon table with a header row: an optional time column, ``<Joint>_X`` /
             ``<Joint> X`` / ``<Joint>X`` / ``<Joint>.x`` coordinate columns (or ``<Joint> X, Y, Z`` where the
             Y and Z columns are bare), optional ``<Joint>_tracked`` state columns (0 not tracked,
-            1 inferred, 2 tracked; or the SDK's NotTracked/Inferred/Tracked) and ``FloorPlane_A..D``; other columns are ignored (GaitKinect .skl,
-            UCalgary BT Labs, Kinect Studio style exports).
+            1 inferred, 2 tracked; or the SDK's NotTracked/Inferred/Tracked) and ``FloorPlane_A..D``;
+            other columns are ignored (GaitKinect .skl, UCalgary BT Labs, Kinect Studio style exports).
     long    one ``Joint;x;y;z[;state]`` line per joint per frame; a frame starts when the first joint's
             name comes again (Andersson & Araujo 2015).
     json    ``{"sensor": "kinect-v2", "fps": 30, "frames": [{"t": 0.033, "joints": {"SpineBase": [x, y, z,
@@ -21,11 +21,12 @@ Cleaning (``clean=True``) reports in ``warnings`` and ``meta["flags"]``, and cut
 (``zero_joints``, set NaN / not tracked), a tracked body that switches to someone else (``body_switch``:
 the pelvis jumping farther than a person can move in one frame, or the torso length changing by more than
 25 %), and legs leaving the view (``legs_out_of_view``: knee/ankle/foot outside the sensor's field of view,
-not tracked or long inferred, frozen, or with a bone length far from the recording's median). Bad stretches up to ``max_gap_s`` are
-interpolated, longer ones split the recording, and pieces shorter than 0.5 s cut from it are dropped; when
-nothing passes, the longest segment is returned uncut with the warnings. In the walker frame it also flags
-``unreliable_floor`` (stance feet scattered about the fitted floor) and ``back_view_swapped`` (walking
-away, Kinect labels the skeleton as if seen from the front: left and right are swapped back).
+not tracked or long inferred, frozen, or with a bone length far from the recording's median). Bad
+stretches up to ``max_gap_s`` are interpolated, longer ones split the recording, and pieces shorter than
+0.5 s cut from it are dropped; when nothing passes, the longest segment is returned uncut with the
+warnings. In the walker frame it also flags ``unreliable_floor`` (stance feet scattered about the fitted
+floor) and ``back_view_swapped`` (walking away, Kinect labels the skeleton as if seen from the front: left
+and right are swapped back).
 """
 
 from __future__ import annotations
@@ -75,24 +76,45 @@ class Sensor:
 
 
 SENSORS: dict[str, Sensor] = {"kinect-v1": Sensor(57.0, 43.0), "kinect-v2": Sensor(70.6, 60.0)}
-_V2_MARKERS = {"spinebase", "spinemid", "spineshoulder", "neck", "handtipleft", "handtipright", "thumbleft",
-               "thumbright"}
+_V2_MARKERS = {
+    "spinebase",
+    "spinemid",
+    "spineshoulder",
+    "neck",
+    "handtipleft",
+    "handtipright",
+    "thumbleft",
+    "thumbright",
+}
 _V1_MARKERS = {"hipcenter", "shouldercenter", "hipcentro"}
 
 # Parent of each canonical joint: the first of these the recording has (Kinect v1 hangs the shoulders
 # on ShoulderCenter = neck, v2 on SpineShoulder = chest).
-_CENTRAL_PARENTS = {"spine": ("pelvis",), "chest": ("spine", "pelvis"), "neck": ("chest", "spine", "pelvis"),
-                    "head": ("neck", "chest", "spine", "pelvis")}
-_SIDED_PARENTS = {"hip": ("pelvis",), "knee": ("{s}_hip", "pelvis"), "ankle": ("{s}_knee", "{s}_hip"),
-                  "toe": ("{s}_ankle", "{s}_knee"), "clavicle": ("chest", "neck", "spine"),
-                  "shoulder": ("{s}_clavicle", "chest", "neck", "spine", "pelvis"), "elbow": ("{s}_shoulder",),
-                  "wrist": ("{s}_elbow", "{s}_shoulder"), "hand": ("{s}_wrist", "{s}_elbow"),
-                  "handtip": ("{s}_hand", "{s}_wrist"), "thumb": ("{s}_wrist", "{s}_hand")}
+_CENTRAL_PARENTS = {
+    "spine": ("pelvis",),
+    "chest": ("spine", "pelvis"),
+    "neck": ("chest", "spine", "pelvis"),
+    "head": ("neck", "chest", "spine", "pelvis"),
+}
+_SIDED_PARENTS = {
+    "hip": ("pelvis",),
+    "knee": ("{s}_hip", "pelvis"),
+    "ankle": ("{s}_knee", "{s}_hip"),
+    "toe": ("{s}_ankle", "{s}_knee"),
+    "clavicle": ("chest", "neck", "spine"),
+    "shoulder": ("{s}_clavicle", "chest", "neck", "spine", "pelvis"),
+    "elbow": ("{s}_shoulder",),
+    "wrist": ("{s}_elbow", "{s}_shoulder"),
+    "hand": ("{s}_wrist", "{s}_elbow"),
+    "handtip": ("{s}_hand", "{s}_wrist"),
+    "thumb": ("{s}_wrist", "{s}_hand"),
+}
 LEG_PARTS = ("knee", "ankle", "toe")
 
 _COORD = re.compile(r"^(?P<joint>.*?)[\s_.\-:]*(?P<axis>[xyz])$", re.IGNORECASE)
-_STATE = re.compile(r"^(?P<joint>.+?)[\s_.\-:]*(?:tracked|tracking[\s_]?state|trackingstate|state|tracking)$",
-                    re.IGNORECASE)
+_STATE = re.compile(
+    r"^(?P<joint>.+?)[\s_.\-:]*(?:tracked|tracking[\s_]?state|trackingstate|state|tracking)$", re.IGNORECASE
+)
 _TIME = re.compile(r"^(?:time|timestamp|t|relative[\s_]?time|ticks)(?:[\s_\-(\[].*)?$", re.IGNORECASE)
 _STATE_WORD = re.compile(r"(?<![^\s,;\t])(not[\s_]?tracked|inferred|tracked)(?![^\s,;\t])", re.IGNORECASE)
 _STATE_CODES = {"nottracked": "0", "inferred": "1", "tracked": "2"}
@@ -218,8 +240,11 @@ def _classify_header(cells: list[str], path=None, line: int = 1) -> _Columns:
             joint = last_joint
         slots = joints.setdefault(joint, [None, None, None])
         if slots[axis] is not None:
-            raise MotionFormatError(f"header: joint {joint!r} has two {'XYZ'[axis]} columns "
-                                    f"({slots[axis] + 1} and {i + 1})", path, line)
+            raise MotionFormatError(
+                f"header: joint {joint!r} has two {'XYZ'[axis]} columns ({slots[axis] + 1} and {i + 1})",
+                path,
+                line,
+            )
         slots[axis] = i
         last_joint = joint
     complete = {j: c for j, c in joints.items() if None not in c}
@@ -240,12 +265,17 @@ def _parse_wide(text: str, path) -> _Raw:
     delimiter = _delimiter(header)
     cells = _split(header, delimiter)
     if sum(_is_number(c) for c in cells) > len(cells) / 2:
-        raise MotionFormatError("no header row: the first line holds numbers; a wide Kinect table needs "
-                                "column names such as SpineBase_X", path, header_no)
+        raise MotionFormatError(
+            "no header row: the first line holds numbers; a wide Kinect table needs "
+            "column names such as SpineBase_X",
+            path,
+            header_no,
+        )
     columns = _classify_header(cells, path, header_no)
     if not columns.joints:
-        raise MotionFormatError("no joint columns found in the header (expected <Joint>_X, <Joint>_Y, "
-                                "<Joint>_Z)", path, header_no)
+        raise MotionFormatError(
+            "no joint columns found in the header (expected <Joint>_X, <Joint>_Y, <Joint>_Z)", path, header_no
+        )
     body = lines[1:]
     if not body:
         raise MotionFormatError("the table has a header but no frames", path, header_no)
@@ -263,14 +293,17 @@ def _parse_wide(text: str, path) -> _Raw:
     values = table[:, : len(coords)].reshape(len(body), len(names), 3)
     tracking = None
     if states_present:
-        states = table[:, len(coords): len(coords) + len(states_present)]
+        states = table[:, len(coords) : len(coords) + len(states_present)]
         tracking = np.full((len(body), len(names)), TRACKED, dtype=np.int8)
         for k, (j, c) in enumerate((j, c) for j, c in enumerate(state_cols) if c is not None):
             bad = ~np.isin(states[:, k], (0, 1, 2))
             if bad.any():
                 r = int(np.flatnonzero(bad)[0])
-                raise MotionFormatError(f"column {cells[c]!r}: tracking state must be 0, 1 or 2, got "
-                                        f"{states[r, k]:g}", path, numbers[r])
+                raise MotionFormatError(
+                    f"column {cells[c]!r}: tracking state must be 0, 1 or 2, got {states[r, k]:g}",
+                    path,
+                    numbers[r],
+                )
             tracking[:, j] = states[:, k].astype(np.int8)
     times = None
     meta: dict = {"line_numbers": (numbers[0], numbers[-1])}
@@ -278,25 +311,37 @@ def _parse_wide(text: str, path) -> _Raw:
     if time_cols:
         times = _seconds(table[:, offset], columns.time_name or "", numbers, path, meta)
     if floor_cols:
-        meta["sensor_floor_plane"] = table[0, offset + len(time_cols):].tolist()
+        meta["sensor_floor_plane"] = table[0, offset + len(time_cols) :].tolist()
     if columns.ignored:
         meta["ignored_columns"] = columns.ignored
     return _Raw(names, values, tracking, times, "wide", meta=meta)
 
 
-def _table_values(body: list[tuple[int, str]], header: list[str], delimiter: str, needed: list[int],
-                  path) -> np.ndarray:
+def _table_values(
+    body: list[tuple[int, str]], header: list[str], delimiter: str, needed: list[int], path
+) -> np.ndarray:
     """Float table (rows, ``needed`` columns): pandas' C parser for a well-formed table; otherwise the
     rows are split and converted cell by cell, which names the offending line and column."""
     if delimiter != " " and not any('"' in line for _, line in body):
         expected = len(header) - 1
-        lines = [line[: len(line.rstrip()) - 1] if line.count(delimiter) == expected + 1
-                 and line.rstrip().endswith(delimiter) else line for _, line in body]
+        lines = [
+            line[: len(line.rstrip()) - 1]
+            if line.count(delimiter) == expected + 1 and line.rstrip().endswith(delimiter)
+            else line
+            for _, line in body
+        ]
         if all(line.count(delimiter) == expected for line in lines):
             try:
-                frame = pd.read_csv(io.StringIO("\n".join(lines)), sep=delimiter, header=None, usecols=needed,
-                                    dtype=np.float64, skipinitialspace=True, keep_default_na=False,
-                                    na_values=["", "nan", "NaN"])
+                frame = pd.read_csv(
+                    io.StringIO("\n".join(lines)),
+                    sep=delimiter,
+                    header=None,
+                    usecols=needed,
+                    dtype=np.float64,
+                    skipinitialspace=True,
+                    keep_default_na=False,
+                    na_values=["", "nan", "NaN"],
+                )
             except (ValueError, pd.errors.ParserError):
                 frame = None
             if frame is not None and len(frame) == len(body):
@@ -314,7 +359,9 @@ def _table_values(body: list[tuple[int, str]], header: list[str], delimiter: str
     return _numeric(rows, [n for n, _ in body], needed, header, path)
 
 
-def _numeric(rows: list[list[str]], numbers: list[int], cols: list[int], header: list[str], path) -> np.ndarray:
+def _numeric(
+    rows: list[list[str]], numbers: list[int], cols: list[int], header: list[str], path
+) -> np.ndarray:
     """Float array (rows, cols); empty cells and NaN mean missing; anything else non-numeric is an error."""
     try:
         table = np.array([[row[c] or "nan" for c in cols] for row in rows], dtype=np.float64)
@@ -325,8 +372,9 @@ def _numeric(rows: list[list[str]], numbers: list[int], cols: list[int], header:
             for c in cols:
                 cell = row[c] or "nan"
                 if not _is_number(cell) or np.isinf(float(cell)):
-                    raise MotionFormatError(f"column {header[c]!r}: {row[c]!r} is not a finite number",
-                                            path, numbers[r]) from None
+                    raise MotionFormatError(
+                        f"column {header[c]!r}: {row[c]!r} is not a finite number", path, numbers[r]
+                    ) from None
     return table.reshape(len(rows), len(cols))
 
 
@@ -338,8 +386,11 @@ def _seconds(values: np.ndarray, name: str, numbers: list[int], path, meta: dict
     steps = np.diff(values)
     back = np.flatnonzero(steps < 0)
     if len(back):
-        raise MotionFormatError(f"time column {name!r} goes backwards ({values[back[0]]:g} then "
-                                f"{values[back[0] + 1]:g})", path, numbers[back[0] + 1])
+        raise MotionFormatError(
+            f"time column {name!r} goes backwards ({values[back[0]]:g} then {values[back[0] + 1]:g})",
+            path,
+            numbers[back[0] + 1],
+        )
     lowered = name.lower()
     if re.search(r"tick|100\s*ns", lowered):
         unit = "ticks"
@@ -352,11 +403,14 @@ def _seconds(values: np.ndarray, name: str, numbers: list[int], path, meta: dict
         if len(positive) == 0:
             raise MotionFormatError(f"time column {name!r}: every frame has the same time", path, numbers[0])
         d = float(np.median(positive))
-        unit = ("s" if 0.002 <= d <= 1.0 else "ms" if 2 <= d <= 1000 else "ticks" if 2e4 <= d <= 1e7 else None)
+        unit = "s" if 0.002 <= d <= 1.0 else "ms" if 2 <= d <= 1000 else "ticks" if 2e4 <= d <= 1e7 else None
         if unit is None:
-            raise MotionFormatError(f"time column {name!r}: cannot tell the unit from a median frame interval "
-                                    f"of {d:g} (seconds 0.002–1, milliseconds 2–1000, 100-ns ticks 2e4–1e7)",
-                                    path, numbers[0])
+            raise MotionFormatError(
+                f"time column {name!r}: cannot tell the unit from a median frame interval "
+                f"of {d:g} (seconds 0.002–1, milliseconds 2–1000, 100-ns ticks 2e4–1e7)",
+                path,
+                numbers[0],
+            )
     meta["time_unit"] = unit
     return (values - values[0]) * {"s": 1.0, "ms": 1e-3, "ticks": 1e-7}[unit]
 
@@ -381,14 +435,16 @@ def _parse_long(text: str, path) -> _Raw:
     for n, line in lines:
         fields = [f.strip() for f in line.split(";")]
         if len(fields) not in (4, 5) or not fields[0]:
-            raise MotionFormatError(f"expected Joint;x;y;z (4 or 5 fields separated by ';'), got {len(fields)} "
-                                    "field(s)", path, n)
+            raise MotionFormatError(
+                f"expected Joint;x;y;z (4 or 5 fields separated by ';'), got {len(fields)} field(s)", path, n
+            )
         if fields[0] == first:
             frames.append({})
             starts.append(n)
         if fields[0] in frames[-1]:
-            raise MotionFormatError(f"joint {fields[0]!r} appears twice in the frame that starts at line "
-                                    f"{starts[-1]}", path, n)
+            raise MotionFormatError(
+                f"joint {fields[0]!r} appears twice in the frame that starts at line {starts[-1]}", path, n
+            )
         for f in fields[1:]:
             if not _is_number(f) or not np.isfinite(float(f)):
                 raise MotionFormatError(f"joint {fields[0]!r}: {f!r} is not a finite number", path, n)
@@ -399,8 +455,12 @@ def _parse_long(text: str, path) -> _Raw:
     if len(complete) < len(frames):
         bad = [i for i in range(len(frames)) if i not in set(complete)]
         if bad != [len(frames) - 1]:
-            raise MotionFormatError(f"frame {bad[0] + 1} lists the joints {sorted(frames[bad[0]])} but the first "
-                                    f"frame lists {names}", path, starts[bad[0]])
+            raise MotionFormatError(
+                f"frame {bad[0] + 1} lists the joints {sorted(frames[bad[0]])} but the first "
+                f"frame lists {names}",
+                path,
+                starts[bad[0]],
+            )
         warnings.append(f"the last frame (line {starts[-1]}) is incomplete and was dropped")
         frames = frames[:-1]
     if not frames:
@@ -414,8 +474,15 @@ def _parse_long(text: str, path) -> _Raw:
             raise MotionFormatError("tracking states (fifth field) must be 0, 1 or 2", path) from None
         if not np.isin(tracking, (0, 1, 2)).all():
             raise MotionFormatError("tracking states (fifth field) must be 0, 1 or 2", path)
-    return _Raw(names, values, tracking, None, "long", meta={"line_numbers": (starts[0], lines[-1][0])},
-                warnings=warnings)
+    return _Raw(
+        names,
+        values,
+        tracking,
+        None,
+        "long",
+        meta={"line_numbers": (starts[0], lines[-1][0])},
+        warnings=warnings,
+    )
 
 
 def _parse_long_regular(lines: list[tuple[int, str]]) -> _Raw | None:
@@ -434,13 +501,18 @@ def _parse_long_regular(lines: list[tuple[int, str]]) -> _Raw | None:
     per_frame = int(starts[1] - starts[0]) if len(starts) > 1 else len(labels)
     complete = len(labels) // per_frame
     joint_names = labels[:per_frame]
-    if (not np.isfinite(numbers).all() or len(set(joint_names)) != per_frame
-            or not (labels[: complete * per_frame].reshape(complete, per_frame) == joint_names).all()
-            or not (labels[complete * per_frame:] == joint_names[: len(labels) - complete * per_frame]).all()):
+    if (
+        not np.isfinite(numbers).all()
+        or len(set(joint_names)) != per_frame
+        or not (labels[: complete * per_frame].reshape(complete, per_frame) == joint_names).all()
+        or not (labels[complete * per_frame :] == joint_names[: len(labels) - complete * per_frame]).all()
+    ):
         return None
     warnings = []
     if len(labels) > complete * per_frame:
-        warnings.append(f"the last frame (line {lines[complete * per_frame][0]}) is incomplete and was dropped")
+        warnings.append(
+            f"the last frame (line {lines[complete * per_frame][0]}) is incomplete and was dropped"
+        )
     frames = numbers[: complete * per_frame].reshape(complete, per_frame, -1)
     order = np.argsort(joint_names, kind="stable")
     tracking = None
@@ -448,8 +520,15 @@ def _parse_long_regular(lines: list[tuple[int, str]]) -> _Raw | None:
         if not np.isin(frames[..., 3], (0, 1, 2)).all():
             return None
         tracking = frames[:, order, 3].astype(np.int8)
-    return _Raw([str(n) for n in joint_names[order]], frames[:, order, :3], tracking, None, "long",
-                meta={"line_numbers": (lines[0][0], lines[-1][0])}, warnings=warnings)
+    return _Raw(
+        [str(n) for n in joint_names[order]],
+        frames[:, order, :3],
+        tracking,
+        None,
+        "long",
+        meta={"line_numbers": (lines[0][0], lines[-1][0])},
+        warnings=warnings,
+    )
 
 
 # ----------------------------------------------------------------------------- JSON
@@ -462,8 +541,9 @@ def _parse_json(text: str, path) -> _Raw:
         raise MotionFormatError('JSON: expected an object with a non-empty "frames" list', path)
     sensor = doc.get("sensor")
     if sensor is not None and sensor not in (*SENSORS, "kinect"):
-        raise MotionFormatError(f'JSON field "sensor": {sensor!r} is not one of {", ".join((*SENSORS, "kinect"))}',
-                                path)
+        raise MotionFormatError(
+            f'JSON field "sensor": {sensor!r} is not one of {", ".join((*SENSORS, "kinect"))}', path
+        )
     fps = doc.get("fps")
     if fps is not None and (not isinstance(fps, int | float) or isinstance(fps, bool) or not 0 < fps < 1e4):
         raise MotionFormatError(f'JSON field "fps": {fps!r} is not a positive number', path)
@@ -476,21 +556,32 @@ def _parse_json(text: str, path) -> _Raw:
     for i, frame in enumerate(doc["frames"]):
         where = f"frames[{i}]"
         if not isinstance(frame, dict) or not isinstance(frame.get("joints"), dict) or not frame["joints"]:
-            raise MotionFormatError(f'JSON {where}: expected an object with a non-empty "joints" object', path)
+            raise MotionFormatError(
+                f'JSON {where}: expected an object with a non-empty "joints" object', path
+            )
         if names is None:
             names = sorted(frame["joints"])
         elif sorted(frame["joints"]) != names:
-            raise MotionFormatError(f"JSON {where}.joints: joints differ from frames[0] ({sorted(frame['joints'])} "
-                                    f"vs {names})", path)
+            raise MotionFormatError(
+                f"JSON {where}.joints: joints differ from frames[0] ({sorted(frame['joints'])} vs {names})",
+                path,
+            )
         row, state = [], []
         for j in names:
             v = frame["joints"][j]
-            ok = (isinstance(v, list) and len(v) in (3, 4)
-                  and all(isinstance(x, int | float) and not isinstance(x, bool) for x in v)
-                  and np.isfinite(v).all() and (len(v) == 3 or v[3] in (0, 1, 2)))
+            ok = (
+                isinstance(v, list)
+                and len(v) in (3, 4)
+                and all(isinstance(x, int | float) and not isinstance(x, bool) for x in v)
+                and np.isfinite(v).all()
+                and (len(v) == 3 or v[3] in (0, 1, 2))
+            )
             if not ok:
-                raise MotionFormatError(f"JSON {where}.joints.{j}: expected [x, y, z] or [x, y, z, state] with "
-                                        "finite numbers and state 0, 1 or 2", path)
+                raise MotionFormatError(
+                    f"JSON {where}.joints.{j}: expected [x, y, z] or [x, y, z, state] with "
+                    "finite numbers and state 0, 1 or 2",
+                    path,
+                )
             row.append(v[:3])
             state.append(int(v[3]) if len(v) == 4 else TRACKED)
         values.append(row)
@@ -509,8 +600,16 @@ def _parse_json(text: str, path) -> _Raw:
     space = doc.get("space", "camera")
     if space not in ("camera", "world"):
         raise MotionFormatError(f'JSON field "space": {space!r} is not "camera" or "world"', path)
-    return _Raw(names, np.array(values, dtype=np.float64) * scale, np.array(states, dtype=np.int8),
-                None if t is None else t - t[0], "json", sensor=sensor, fps=fps, meta={"space": space})
+    return _Raw(
+        names,
+        np.array(values, dtype=np.float64) * scale,
+        np.array(states, dtype=np.int8),
+        None if t is None else t - t[0],
+        "json",
+        sensor=sensor,
+        fps=fps,
+        meta={"space": space},
+    )
 
 
 # ----------------------------------------------------------------------------- skeleton
@@ -575,7 +674,8 @@ def _hierarchy(names: list[str]) -> tuple[list[str], np.ndarray]:
 
 
 def _median_offsets(positions: np.ndarray, parents: np.ndarray, tracking: np.ndarray | None) -> np.ndarray:
-    """Rest offsets: median parent→child vectors over frames where both joints are valid (tracked if known)."""
+    """Rest offsets: median parent→child vectors over frames where both joints are valid (and tracked,
+    when states are known)."""
     offsets = np.zeros((positions.shape[1], 3))
     root = positions[:, 0][np.isfinite(positions[:, 0]).all(axis=1)]
     if len(root):
@@ -624,13 +724,13 @@ def detect_body_switches(motion: Motion) -> list[tuple[int, str]]:
         with warnings.catch_warnings(), np.errstate(all="ignore"):
             warnings.simplefilter("ignore", RuntimeWarning)  # all-NaN windows give NaN, handled below
             before = np.nanmedian(windows[: len(torso)], axis=1)
-            after = np.nanmedian(windows[window: window + len(torso)], axis=1)
+            after = np.nanmedian(windows[window : window + len(torso)], axis=1)
             ratio = np.nan_to_num(np.abs(np.log(after / before)))
         ratio[:window] = 0.0
-        ratio[len(ratio) - window:] = 0.0
+        ratio[len(ratio) - window :] = 0.0
         threshold = np.log1p(TORSO_CHANGE)
         for k in np.flatnonzero(ratio > threshold):
-            peak = k + int(np.argmax(ratio[k: k + window]))
+            peak = k + int(np.argmax(ratio[k : k + window]))
             if peak == k and not any(abs(peak - s) < window for s in switches):
                 switches[peak] = f"the torso length changed from {before[peak]:.2f} to {after[peak]:.2f} m"
     return sorted(switches.items())
@@ -663,7 +763,7 @@ def detect_leg_dropout(motion: Motion, sensor: str | None, max_inferred_s: float
     triple = same[1:] & same[:-1]  # frames f, f+1, f+2 identical
     frozen = np.zeros(leg_pos.shape[:2], bool)
     for shift in range(3):
-        frozen[shift: shift + len(triple)] |= triple
+        frozen[shift : shift + len(triple)] |= triple
     bad[:, legs] |= frozen
     for j in legs:
         length = np.linalg.norm(pos[:, j] - pos[:, sk.parents[j]], axis=1)
@@ -685,8 +785,10 @@ def _scale_to_metres(raw: _Raw) -> None:
         return
     unit, factor = ("cm", 0.01) if size < 150 else ("mm", 0.001)
     raw.positions = raw.positions * factor
-    raw.warnings.append(f"coordinates read as {unit} (median joint distance to the body centre {size:.3g}) "
-                        "and converted to metres")
+    raw.warnings.append(
+        f"coordinates read as {unit} (median joint distance to the body centre {size:.3g}) "
+        "and converted to metres"
+    )
 
 
 def _mark_zero_joints(raw: _Raw) -> None:
@@ -700,7 +802,9 @@ def _mark_zero_joints(raw: _Raw) -> None:
     raw.tracking[zero] = NOT_TRACKED
     counts = zero.sum(axis=0)
     listed = ", ".join(f"{raw.names[j]} ({counts[j]})" for j in np.flatnonzero(counts))
-    raw.warnings.append(f"all-zero joints treated as not tracked in {int(zero.any(axis=1).sum())} frame(s): {listed}")
+    raw.warnings.append(
+        f"all-zero joints treated as not tracked in {int(zero.any(axis=1).sum())} frame(s): {listed}"
+    )
     raw.meta.setdefault("flags", []).append("zero_joints")
 
 
@@ -723,13 +827,18 @@ def _time_segments(raw: _Raw) -> tuple[float, list[tuple[int, int, np.ndarray | 
     bounds = np.concatenate([[0], cuts, [len(raw.positions)]])
     if len(cuts):
         longest = float(steps[cuts - 1].max())
-        raw.warnings.append(f"{len(cuts)} time gap(s) (longest {longest:.2f} s) split the recording into "
-                            f"{len(cuts) + 1} segments")
-    return float(fps), [(int(a), int(b), raw.times[a:b]) for a, b in zip(bounds[:-1], bounds[1:], strict=True)]
+        raw.warnings.append(
+            f"{len(cuts)} time gap(s) (longest {longest:.2f} s) split the recording into "
+            f"{len(cuts) + 1} segments"
+        )
+    return float(fps), [
+        (int(a), int(b), raw.times[a:b]) for a, b in zip(bounds[:-1], bounds[1:], strict=True)
+    ]
 
 
-def _uniform(positions: np.ndarray, tracking: np.ndarray | None, times: np.ndarray | None, fps: float
-             ) -> tuple[np.ndarray, np.ndarray | None, bool]:
+def _uniform(
+    positions: np.ndarray, tracking: np.ndarray | None, times: np.ndarray | None, fps: float
+) -> tuple[np.ndarray, np.ndarray | None, bool]:
     """Positions on a uniform grid at ``fps`` when the timestamps are irregular (duplicates dropped)."""
     if times is None or len(times) < 2:
         return positions, tracking, False
@@ -757,8 +866,11 @@ def _clean(motion: Motion, sensor: str | None, max_gap_s: float) -> tuple[list[M
     returns the pieces kept, and the warnings and flags that explain the cuts."""
     fps, offset = motion.fps, motion.meta.get("start_s", 0.0)
     positions = motion.positions.copy()
-    tracking = (motion.tracking.copy() if motion.tracking is not None
-                else np.full(positions.shape[:2], TRACKED, dtype=np.int8))
+    tracking = (
+        motion.tracking.copy()
+        if motion.tracking is not None
+        else np.full(positions.shape[:2], TRACKED, dtype=np.int8)
+    )
     flags: list[str] = list(motion.meta.get("flags", []))
     warn: list[str] = []
     F = motion.n_frames
@@ -788,9 +900,11 @@ def _clean(motion: Motion, sensor: str | None, max_gap_s: float) -> tuple[list[M
         warn.append(f"sensor switched bodies {len(switches)} time(s): {shown}{more}")
         dropped = true_runs(foreign)
         if dropped:
-            warn.append(f"{int(foreign.sum())} frame(s) showing another body dropped: "
-                        + ", ".join(_span(a, b, fps, offset) for a, b in dropped[:4])
-                        + (f", … {len(dropped) - 4} more" if len(dropped) > 4 else ""))
+            warn.append(
+                f"{int(foreign.sum())} frame(s) showing another body dropped: "
+                + ", ".join(_span(a, b, fps, offset) for a, b in dropped[:4])
+                + (f", … {len(dropped) - 4} more" if len(dropped) > 4 else "")
+            )
     positions[foreign] = np.nan
     tracking[foreign] = NOT_TRACKED
     legs = detect_leg_dropout(motion, sensor) & ~foreign[:, None]
@@ -802,9 +916,12 @@ def _clean(motion: Motion, sensor: str | None, max_gap_s: float) -> tuple[list[M
         if long_runs:
             flags.append("legs_out_of_view")
             names = sorted({motion.skeleton.names[j] for j in np.flatnonzero(legs.any(axis=0))})
-            warn.append(f"legs out of view or untrustworthy ({', '.join(names)}) in "
-                        + ", ".join(_span(a, b, fps, offset) for a, b in long_runs[:4])
-                        + (f", … {len(long_runs) - 4} more" if len(long_runs) > 4 else "") + "; cut")
+            warn.append(
+                f"legs out of view or untrustworthy ({', '.join(names)}) in "
+                + ", ".join(_span(a, b, fps, offset) for a, b in long_runs[:4])
+                + (f", … {len(long_runs) - 4} more" if len(long_runs) > 4 else "")
+                + "; cut"
+            )
     bad = foreign.copy()
     for a, b in true_runs(legs_bad):
         if (b - a) / fps > max_gap_s or a == 0 or b == F:
@@ -812,7 +929,7 @@ def _clean(motion: Motion, sensor: str | None, max_gap_s: float) -> tuple[list[M
     pieces = true_runs(~bad)
     joined: list[tuple[int, int]] = []
     for a, b in pieces:  # rejoin pieces separated by a short dropped stretch; it is interpolated below
-        if joined and (a - joined[-1][1]) / fps <= max_gap_s and not foreign[joined[-1][1]:a].all():
+        if joined and (a - joined[-1][1]) / fps <= max_gap_s and not foreign[joined[-1][1] : a].all():
             joined[-1] = (joined[-1][0], b)
         else:
             joined.append((a, b))
@@ -824,9 +941,11 @@ def _clean(motion: Motion, sensor: str | None, max_gap_s: float) -> tuple[list[M
     joined = trimmed
     short = [(a, b) for a, b in joined if (b - a) / fps < MIN_SEGMENT_S and (a, b) != (0, F)]
     if short:
-        warn.append(f"{len(short)} piece(s) shorter than {MIN_SEGMENT_S:g} s after cleaning dropped: "
-                    + ", ".join(_span(a, b, fps, offset) for a, b in short[:4])
-                    + (f", … {len(short) - 4} more" if len(short) > 4 else ""))
+        warn.append(
+            f"{len(short)} piece(s) shorter than {MIN_SEGMENT_S:g} s after cleaning dropped: "
+            + ", ".join(_span(a, b, fps, offset) for a, b in short[:4])
+            + (f", … {len(short) - 4} more" if len(short) > 4 else "")
+        )
     result = []
     for a, b in joined:
         if (a, b) in short:
@@ -840,12 +959,13 @@ def _clean(motion: Motion, sensor: str | None, max_gap_s: float) -> tuple[list[M
     return result, warn, sorted(set(flags))
 
 
-def _same_body(kept: tuple[int, int], other: tuple[int, int], pelvis: np.ndarray, torso: np.ndarray | None,
-               fps: float) -> bool:
+def _same_body(
+    kept: tuple[int, int], other: tuple[int, int], pelvis: np.ndarray, torso: np.ndarray | None, fps: float
+) -> bool:
     """Whether piece ``other`` continues the body of piece ``kept``: similar torso, reachable position."""
     first, second = (kept, other) if kept[0] < other[0] else (other, kept)
-    end = pelvis[first[0]:first[1]]
-    start = pelvis[second[0]:second[1]]
+    end = pelvis[first[0] : first[1]]
+    start = pelvis[second[0] : second[1]]
     end, start = end[np.isfinite(end).all(axis=1)], start[np.isfinite(start).all(axis=1)]
     if not len(end) or not len(start):
         return False
@@ -856,7 +976,7 @@ def _same_body(kept: tuple[int, int], other: tuple[int, int], pelvis: np.ndarray
         return True
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", RuntimeWarning)
-        a, b = np.nanmedian(torso[kept[0]:kept[1]]), np.nanmedian(torso[other[0]:other[1]])
+        a, b = np.nanmedian(torso[kept[0] : kept[1]]), np.nanmedian(torso[other[0] : other[1]])
     return bool(np.isfinite(a) and np.isfinite(b) and a > 0 and b > 0 and abs(np.log(b / a)) < np.log(1.15))
 
 
@@ -881,21 +1001,38 @@ def _segments(raw: _Raw, path, *, clean: bool, walker_frame: bool, max_gap_s: fl
     tracking = None if raw.tracking is None else raw.tracking[:, perm]
     fps, runs = _time_segments(raw)
     skeleton = Skeleton(order, parents, _median_offsets(positions, parents, tracking))
-    base_meta = {"sensor": sensor, "layout": raw.layout, "space": raw.meta.get("space", "camera"),
-                 "n_time_segments": len(runs)}
+    base_meta = {
+        "sensor": sensor,
+        "layout": raw.layout,
+        "space": raw.meta.get("space", "camera"),
+        "n_time_segments": len(runs),
+    }
     base_meta.update({k: v for k, v in raw.meta.items() if k not in ("flags", "space")})
     motions: list[Motion] = []
     uncut: list[tuple[Motion, list[str], list[str]]] = []
     for i, (a, b, times) in enumerate(runs):
-        seg_pos, seg_track, resampled = _uniform(positions[a:b], None if tracking is None else tracking[a:b],
-                                                 times, fps)
+        seg_pos, seg_track, resampled = _uniform(
+            positions[a:b], None if tracking is None else tracking[a:b], times, fps
+        )
         warn = list(raw.warnings)
         if resampled:
             warn.append(f"segment {i}: irregular timestamps resampled onto a uniform {fps:.3g} Hz grid")
-        meta = dict(base_meta, time_segment=i, start_s=float(times[0]) if times is not None else 0.0,
-                    flags=list(raw.meta.get("flags", [])))
-        motion = Motion(skeleton, fps, positions=seg_pos, tracking=seg_track, warnings=warn, source=str(path),
-                        format=sensor, meta=meta)
+        meta = dict(
+            base_meta,
+            time_segment=i,
+            start_s=float(times[0]) if times is not None else 0.0,
+            flags=list(raw.meta.get("flags", [])),
+        )
+        motion = Motion(
+            skeleton,
+            fps,
+            positions=seg_pos,
+            tracking=seg_track,
+            warnings=warn,
+            source=str(path),
+            format=sensor,
+            meta=meta,
+        )
         if not clean:
             motions.append(motion)
             continue
@@ -906,8 +1043,10 @@ def _segments(raw: _Raw, path, *, clean: bool, walker_frame: bool, max_gap_s: fl
         motion, why, flags = max(uncut, key=lambda u: u[0].n_frames)
         motion = fill_gaps(motion.copy(meta=dict(motion.meta, flags=flags)), max_gap_s)
         motion.warnings.extend(why)
-        motion.warnings.append("no stretch of frames passed the checks above: the longest segment is returned "
-                               "uncut; treat it with care")
+        motion.warnings.append(
+            "no stretch of frames passed the checks above: the longest segment is returned "
+            "uncut; treat it with care"
+        )
         motions = [motion]
     if walker_frame:
         motions = [_walker_or_camera(m) for m in motions]
@@ -927,13 +1066,16 @@ def _walker_or_camera(motion: Motion) -> Motion:
         kept.warnings.append(f"left in camera space: {err}")
         return kept
     if walker.meta["floor_rms_m"] > MAX_FLOOR_RMS:
-        walker.warnings.append(f"the stance feet scatter {100 * walker.meta['floor_rms_m']:.0f} cm about the fitted "
-                               "floor: foot tracking is poor and the floor estimate unreliable")
+        walker.warnings.append(
+            f"the stance feet scatter {100 * walker.meta['floor_rms_m']:.0f} cm about the fitted "
+            "floor: foot tracking is poor and the floor estimate unreliable"
+        )
         walker.meta["flags"] = sorted({*walker.meta.get("flags", []), "unreliable_floor"})
     height = float(np.nanmedian(walker.pelvis_trajectory()[:, 1]))
     if walker.skeleton.has("pelvis") and not MIN_PELVIS_HEIGHT <= height <= MAX_PELVIS_HEIGHT:
-        walker.warnings.append(f"implausible pelvis height {height:.2f} m above the fitted floor: the legs "
-                               "are probably not seen")
+        walker.warnings.append(
+            f"implausible pelvis height {height:.2f} m above the fitted floor: the legs are probably not seen"
+        )
         walker.meta["flags"] = sorted({*walker.meta.get("flags", []), "legs_out_of_view"})
     return _undo_back_view(walker)
 
@@ -966,9 +1108,11 @@ def _undo_back_view(walker: Motion) -> Motion:
     sk = walker.skeleton
     skeleton = Skeleton(sk.names, sk.parents.copy(), _median_offsets(positions, sk.parents, tracking))
     fixed = walker.copy(skeleton=skeleton, positions=positions, tracking=tracking)
-    fixed.warnings.append(f"the body faces against the walking direction in {100 * np.mean(agreement < -0.5):.0f} % "
-                          "of frames (walking away from the sensor, which labels as if seen from the front): "
-                          "left and right swapped back")
+    fixed.warnings.append(
+        f"the body faces against the walking direction in {100 * np.mean(agreement < -0.5):.0f} % "
+        "of frames (walking away from the sensor, which labels as if seen from the front): "
+        "left and right swapped back"
+    )
     fixed.meta["flags"] = sorted({*fixed.meta.get("flags", []), "back_view_swapped"})
     return fixed
 
@@ -990,8 +1134,14 @@ def _layout(text: str) -> str:
 _PARSERS = {"json": _parse_json, "long": _parse_long, "wide": _parse_wide}
 
 
-def parse_kinect(text: str, path: str | PathLike = "<memory>", *, clean: bool = True, walker_frame: bool = True,
-                 max_gap_s: float = MAX_GAP_S) -> list[Motion]:
+def parse_kinect(
+    text: str,
+    path: str | PathLike = "<memory>",
+    *,
+    clean: bool = True,
+    walker_frame: bool = True,
+    max_gap_s: float = MAX_GAP_S,
+) -> list[Motion]:
     """Segments of a Kinect-class recording given as text (see :func:`read_kinect`)."""
     if not text.strip():
         raise MotionFormatError("empty file", path)
@@ -999,8 +1149,9 @@ def parse_kinect(text: str, path: str | PathLike = "<memory>", *, clean: bool = 
     return _segments(raw, path, clean=clean, walker_frame=walker_frame, max_gap_s=max_gap_s)
 
 
-def read_kinect(path: str | PathLike, *, clean: bool = True, walker_frame: bool = True,
-                max_gap_s: float = MAX_GAP_S) -> list[Motion]:
+def read_kinect(
+    path: str | PathLike, *, clean: bool = True, walker_frame: bool = True, max_gap_s: float = MAX_GAP_S
+) -> list[Motion]:
     """Read a Kinect-class recording (wide table, long text or JSON) into position-only Motions, one per
     usable segment (time gaps split it; with ``clean`` so do body switches and legs out of view).
 
