@@ -94,11 +94,20 @@ class AvatarAttributes:
         return self.hair_style or ("long" if self.gender == "female" else "short")
 
 
+FOOT_JOINTS = ("left_ankle", "left_toe", "right_ankle", "right_toe")
+SOLE_HEIGHT = 0.03  # m: rest-pose vertices of the feet this close to the floor can touch it
+
+
 class Avatar:
     """Base of all avatars: a rest skeleton in canonical names and a content hash for caches."""
 
     name: str
     skeleton: Skeleton
+
+    def sole_points(self) -> tuple[np.ndarray, np.ndarray]:
+        """Points of the feet that can touch the floor: skin weights (P, J) and rest positions (P, 3), so
+        their height in any pose is Σ wⱼ · (Tⱼ · p). Retargeting puts the lowest of them on the floor."""
+        raise NotImplementedError
 
     def content_hash(self) -> str:
         raise NotImplementedError
@@ -132,6 +141,18 @@ class RigidAvatar(Avatar):
     @cached_property
     def height(self) -> float:
         return float(max(p.mesh.bounds[1, 1] for p in self.parts))
+
+    def sole_points(self) -> tuple[np.ndarray, np.ndarray]:
+        feet = {self.skeleton.index(n) for n in FOOT_JOINTS if n in self.skeleton.canonical}
+        points, joints = [], []
+        for part in self.parts:
+            if part.joint in feet:
+                low = part.mesh.vertices[part.mesh.vertices[:, 1] < SOLE_HEIGHT]
+                points.append(low)
+                joints += [part.joint] * len(low)
+        weights = np.zeros((len(joints), self.skeleton.n_joints))
+        weights[np.arange(len(joints)), joints] = 1.0
+        return weights, np.vstack(points)
 
     def __repr__(self) -> str:
         return f"RigidAvatar({self.name!r}, {len(self.parts)} parts, height={self.height:.2f} m)"

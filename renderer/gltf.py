@@ -25,7 +25,7 @@ from scipy.spatial.transform import Rotation
 from motion import Skeleton
 from motion.names import CANONICAL_JOINTS, canonical_name
 
-from .avatar import Avatar, AvatarError
+from .avatar import FOOT_JOINTS, SOLE_HEIGHT, Avatar, AvatarError
 
 JOINT_MAPS = Path(__file__).parent / "joint_maps"
 _COMPONENT = {5120: np.int8, 5121: np.uint8, 5122: np.int16, 5123: np.uint16, 5125: np.uint32, 5126: np.float32}
@@ -145,6 +145,12 @@ class SkinnedAvatar(Avatar):
         w = np.zeros((len(self.vertices), self.skeleton.n_joints))
         np.add.at(w, (np.arange(len(self.vertices))[:, None], self.joints), self.weights)
         return w
+
+    def sole_points(self) -> tuple[np.ndarray, np.ndarray]:
+        feet = [self.skeleton.index(n) for n in FOOT_JOINTS if n in self.skeleton.canonical]
+        on_feet = self.weight_matrix[:, feet].sum(axis=1) > 0.5
+        sole = on_feet & (self.vertices[:, 1] < SOLE_HEIGHT)
+        return self.weight_matrix[sole], self.vertices[sole]
 
     def skin(self, transforms: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Vertices and unit normals (F, V, 3) under per-frame joint transforms (F, J, 4, 4), vectorized:

@@ -32,7 +32,8 @@ BONE_CHILD: dict[str, tuple[str, ...]] = {
         ("shoulder", "elbow", ()), ("elbow", "wrist", (f"{s}_hand",)), ("wrist", "hand", ()))},
 }
 MIN_BONE = 1e-3  # m: shorter "bones" (coincident joints, as root and lowerback in CMU files) give no direction
-STANCE_SPEED = 0.5  # m/s: a foot point slower than this carries the body
+STANCE_SPEED = 1.0  # m/s: the lowest foot point slower than this carries the body (a swing foot moves at
+# about twice the walking speed, so in a walk nearly every frame is a stance frame; a run's flight is not)
 
 
 class RetargetError(GaitwebError):
@@ -123,31 +124,51 @@ def _local_quaternions(target: Skeleton, glob: np.ndarray) -> np.ndarray:
     return Rotation.from_matrix(local.reshape(-1, 3, 3)).as_quat().reshape(F, J, 4)
 
 
-def foot_clearance(target: Skeleton, floor_y: float = 0.0) -> dict[int, float]:
-    """Rest height above the floor of each foot joint (the sole is at ``floor_y`` in the rest pose)."""
-    rest = target.rest_positions()
-    return {target.canonical[n]: float(rest[target.canonical[n], 1] - floor_y) for n in FOOT_JOINTS
-            if n in target.canonical}
+def contact_heights(motion: Motion, target) -> tuple[np.ndarray, np.ndarray]:
+    """Heights (F, P) above the floor of the points that can touch it (an avatar's sole points, or for a
+    bare skeleton its foot joints less their rest height above the lowest) and each point's side (P,):
+    0 left, 1 right."""
+    skeleton = motion.skeleton
+    sides = {skeleton.canonical[n]: int(n.startswith("right")) for n in FOOT_JOINTS if n in skeleton.canonical}
+    if hasattr(target, "sole_points"):
+        from .avatar import joint_transforms
+
+        weights, rest = target.sole_points()
+        T = joint_transforms(motion, skeleton.rest_positions())[:, :, :3, :]
+        F, J = T.shape[:2]
+        blended = (weights @ T.transpose(1, 0, 2, 3).reshape(J, -1)).reshape(len(rest), F, 3, 4)
+        heights = np.einsum("pb,pfb->fp", rest, blended[:, :, 1, :3]) + blended[:, :, 1, 3].T
+        feet = np.array(list(sides))
+        side = np.array([sides[j] for j in feet[np.argmax(weights[:, feet], axis=1)]])
+        return heights, side
+    feet = list(sides)
+    rest_y = skeleton.rest_positions()[feet, 1]
+    return motion.world_positions()[:, feet, 1] - (rest_y - rest_y.min()), np.array([sides[j] for j in feet])
 
 
-def floor_correction(positions: np.ndarray, clearance: dict[int, float], fps: float) -> np.ndarray:
-    """Per-frame vertical shift (F,) that puts the lowest foot point on the floor at every stance frame
-    (lowest point slower than STANCE_SPEED), interpolated linearly across the frames in between."""
-    joints = np.array(list(clearance))
-    heights = positions[:, joints, 1] - np.array([clearance[j] for j in joints])
+def ankle_speeds(motion: Motion) -> np.ndarray:
+    """Horizontal speed (F, 2) of the left and right ankle: the foot's speed, steadier than that of any
+    one sole point while the foot rolls (and than a sensor's foot joint)."""
+    c = motion.skeleton.canonical
+    paths = motion.world_positions()[:, [c["left_ankle"], c["right_ankle"]]][..., [0, 2]]
+    if len(paths) < 2:
+        return np.zeros((len(paths), 2))
+    return np.linalg.norm(np.gradient(paths, axis=0), axis=-1) * motion.fps
+
+
+def floor_correction(heights: np.ndarray, side: np.ndarray, speeds: np.ndarray) -> np.ndarray:
+    """Per-frame vertical shift (F,) that puts the lowest contact point on the floor at every stance frame
+    (its foot slower than STANCE_SPEED), interpolated linearly across the frames in between."""
     lowest = np.argmin(heights, axis=1)
-    frames = np.arange(len(positions))
-    all_paths = positions[:, joints][:, :, [0, 2]]
-    speed = np.linalg.norm(np.gradient(all_paths, axis=0), axis=-1) * fps if len(positions) > 1 \
-        else np.zeros((1, len(joints)))
-    stance = speed[frames, lowest] < STANCE_SPEED
+    frames = np.arange(len(heights))
+    stance = speeds[frames, side[lowest]] < STANCE_SPEED
     correction = -heights[frames, lowest]
     if not stance.any():
         return correction
     return np.interp(frames, frames[stance], correction[stance])
 
 
-def retarget(motion: Motion, target, *, keep_feet_on_floor: bool = True, floor_y: float = 0.0) -> Motion:
+def retarget(motion: Motion, target, *, keep_feet_on_floor: bool = True) -> Motion:
     """The gait of ``motion`` on ``target`` (a Skeleton, or an Avatar whose ``skeleton`` is used): rotations
     per canonical joint with rest-pose alignment, root path scaled by leg-length ratio, feet on the floor."""
     skeleton: Skeleton = getattr(target, "skeleton", target)
@@ -181,7 +202,7 @@ def retarget(motion: Motion, target, *, keep_feet_on_floor: bool = True, floor_y
     source_floor = float(np.nanmin(src_positions[..., 1]))
     pelvis_path = source_pelvis.copy()
     pelvis_path[:, [0, 2]] = source_pelvis[0, [0, 2]] + ratio * (source_pelvis[:, [0, 2]] - source_pelvis[0, [0, 2]])
-    pelvis_path[:, 1] = floor_y + ratio * (source_pelvis[:, 1] - source_floor)
+    pelvis_path[:, 1] = ratio * (source_pelvis[:, 1] - source_floor)
     at_origin = Motion(skeleton, motion.fps, rotations=rotations, root_positions=np.zeros((F, 3)))
     pelvis_offset = at_origin.world_positions()[:, skeleton.canonical["pelvis"]]
     root = pelvis_path - pelvis_offset
@@ -190,21 +211,11 @@ def retarget(motion: Motion, target, *, keep_feet_on_floor: bool = True, floor_y
     result.meta["retargeted_from"] = motion.source or motion.content_hash()[:12]
     result.meta["leg_length_ratio"] = ratio
     if keep_feet_on_floor:
-        clearance = foot_clearance(skeleton, floor_y=_rest_floor(skeleton, target, floor_y))
-        shift = floor_correction(at_origin.world_positions() + root[:, None, :], clearance, motion.fps)
+        shift = floor_correction(*contact_heights(result, target), ankle_speeds(result))
         root = root.copy()
         root[:, 1] += shift
         result = result.copy(root_positions=root)
     return result
-
-
-def _rest_floor(skeleton: Skeleton, target, floor_y: float) -> float:
-    """Floor height under the target's rest pose: the avatar's sole (y = 0 by convention) or, for a bare
-    skeleton, its lowest foot joint."""
-    if hasattr(target, "skeleton"):
-        return floor_y
-    rest = skeleton.rest_positions()
-    return float(min(rest[skeleton.canonical[n], 1] for n in FOOT_JOINTS if n in skeleton.canonical))
 
 
 def _source_leg_length(motion: Motion) -> float:
