@@ -307,6 +307,17 @@ def test_generated_walker_seen_by_a_tilted_camera_is_recovered(tmp_path):
     assert np.abs(ours - truth).max() < 0.06
 
 
+def test_walker_frame_of_a_rotational_motion_in_a_tilted_frame():
+    from motion.frames import to_walker_frame
+    from motion.walker import generate_walker
+
+    walker = generate_walker(5, duration_s=4.0, fps=30.0)
+    tilted = walker.transformed(CAMERA, np.array([0.3, -0.9, 6.0]))
+    back = to_walker_frame(tilted)
+    assert back.is_rotational
+    assert np.abs(back.world_positions() - walker.world_positions()).max() < 0.03
+
+
 def test_a_ten_frame_clip_is_read(tmp_path):
     m = read_kinect(write_wide(tmp_path / "short.csv", to_camera(synthetic_walk())[:10]))
     assert len(m) == 1 and m[0].n_frames == 10 and m[0].meta["space"] == "walker"
