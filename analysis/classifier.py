@@ -10,14 +10,18 @@ Labels follow the gait-web: +1 dissimilar, −1 similar.
 
 from __future__ import annotations
 
+import warnings
+
 import numpy as np
 from sklearn.base import BaseEstimator, ClassifierMixin, TransformerMixin, clone
 from sklearn.decomposition import PCA
 from sklearn.dummy import DummyClassifier
+from sklearn.exceptions import ConvergenceWarning
 from sklearn.linear_model import LogisticRegression
 from sklearn.neural_network import MLPClassifier
 from sklearn.pipeline import Pipeline
 from sklearn.preprocessing import StandardScaler
+from threadpoolctl import threadpool_limits
 
 from motion.errors import GaitwebError
 
@@ -121,7 +125,11 @@ class PairClassifier(ClassifierMixin, BaseEstimator):
             ("scale", StandardScaler()),
             ("head", self._head()),
         ])
-        self.pipeline_.fit(X, y)
+        with threadpool_limits(limits=1), warnings.catch_warnings():
+            # tiny matrices: BLAS threads only contend (15× slower); the iteration cap is part of the model
+            # (it regularizes like early stopping), so L-BFGS stopping there is expected, not a fault
+            warnings.simplefilter("ignore", ConvergenceWarning)
+            self.pipeline_.fit(X, y)
         return self
 
     def predict(self, X: np.ndarray) -> np.ndarray:

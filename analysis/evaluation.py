@@ -22,6 +22,7 @@ import pandas as pd
 from scipy.stats import circstd
 from sklearn.base import BaseEstimator, clone
 from sklearn.model_selection import KFold, RepeatedStratifiedKFold
+from threadpoolctl import threadpool_limits
 
 from motion.errors import GaitwebError
 
@@ -74,14 +75,15 @@ def cross_validate_pairs(model: BaseEstimator, data: PairData, protocol: str = "
     X, y = data.X, data.labels
     predictions = np.full((n_repeats, len(y)), NOT_EVALUATED, dtype=int)
     skipped = 0
-    for trial, folds in enumerate(_folds(data, protocol, n_splits, n_repeats, seed)):
-        for train, test in folds:
-            if len(test) == 0:
-                continue
-            if len(np.unique(y[train])) < 2:
-                skipped += 1
-                continue
-            predictions[trial, test] = clone(model).fit(X[train], y[train]).predict(X[test])
+    with threadpool_limits(limits=1):              # many small fits: BLAS threads only contend
+        for trial, folds in enumerate(_folds(data, protocol, n_splits, n_repeats, seed)):
+            for train, test in folds:
+                if len(test) == 0:
+                    continue
+                if len(np.unique(y[train])) < 2:
+                    skipped += 1
+                    continue
+                predictions[trial, test] = clone(model).fit(X[train], y[train]).predict(X[test])
     return CVResult(protocol, predictions, y, skipped)
 
 

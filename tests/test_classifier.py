@@ -1,0 +1,145 @@
+"""Pair classifier and evaluation protocols: PCA on training gaits only, grouped folds that never leak a
+test gait, order invariance, Table 1 output, and grouped-CV F1 growing with the study's size."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from sklearn.base import BaseEstimator, ClassifierMixin
+
+from analysis.classifier import (
+    DISSIMILAR,
+    SIMILAR,
+    DistanceThresholdClassifier,
+    PairClassifier,
+    PairEncoder,
+    distinct_gaits,
+    pair_features,
+    stack_pairs,
+)
+from analysis.evaluation import PairData, class_report, cross_validate_pairs, evaluate, format_table
+from analysis.simulate import simulate_study
+from motion.errors import GaitwebError
+
+
+def latent_study(n_participants: int, seed: int = 0) -> PairData:
+    """Part A's simulated participants on latent gaits; the classifier sees the embedding plus noise."""
+    study = simulate_study(n_participants, seed=seed, source="latent")
+    web = study.web()
+    ids = study.gaits.ids
+    index = {g: k for k, g in enumerate(ids)}
+    labelled = web.labelled_pairs()
+    table = study.gaits.features("embedding", seed=seed, noise=0.2)
+    return PairData(table, [(index[i], index[j]) for i, j, _ in labelled], [lab for *_, lab in labelled], ids)
+
+
+def test_pair_features_concat_and_symmetric():
+    a, b = np.array([[1.0, -2.0]]), np.array([[3.0, 4.0]])
+    np.testing.assert_array_equal(pair_features(a, b, "concat"), [[1, -2, 3, 4]])
+    np.testing.assert_array_equal(pair_features(a, b, "symmetric"), [[2, 6, 3, -8]])
+    np.testing.assert_array_equal(pair_features(b, a, "symmetric"), pair_features(a, b, "symmetric"))
+    with pytest.raises(GaitwebError, match="pair mode"):
+        pair_features(a, b, "sum")
+
+
+def test_encoder_fits_scaler_and_pca_on_the_training_pairs_gaits_only():
+    rng = np.random.default_rng(0)
+    table = rng.normal(size=(12, 5))
+    table[8:] += 100.0                      # gaits 8–11 would dominate the mean if they leaked in
+    pairs = np.array([(0, 1), (1, 2), (3, 4), (5, 6), (6, 7), (0, 7)])
+    encoder = PairEncoder(n_components=3).fit(stack_pairs(table, pairs))
+    np.testing.assert_allclose(encoder.gait_encoder_.named_steps["scale"].mean_, table[:8].mean(axis=0))
+    assert distinct_gaits(stack_pairs(table, pairs)).shape == (8, 5)
+
+
+class _LeakSpy(ClassifierMixin, BaseEstimator):
+    """Records the gaits it was trained on and fails if asked to predict a pair touching one of them."""
+
+    def fit(self, X, y):
+        self.classes_ = np.unique(y)
+        self.seen_ = {tuple(row) for row in distinct_gaits(X)}
+        return self
+
+    def predict(self, X):
+        d = X.shape[1] // 2
+        for row in X:
+            assert tuple(row[:d]) not in self.seen_ and tuple(row[d:]) not in self.seen_, "test gait seen in training"
+        return np.full(len(X), DISSIMILAR)
+
+
+def test_grouped_cv_never_shows_a_test_gait_in_training():
+    data = latent_study(25)
+    result = cross_validate_pairs(_LeakSpy(), data, "grouped", n_splits=4, n_repeats=3)
+    evaluated = (result.predictions != 0).sum(axis=1)
+    assert np.all(evaluated > 0) and np.all(evaluated < len(data.labels))   # cross-fold pairs left out
+    # the paper's protocol does reuse gaits: the same spy must trip there
+    with pytest.raises(AssertionError, match="test gait seen"):
+        cross_validate_pairs(_LeakSpy(), data, "repeated", n_splits=5, n_repeats=1)
+
+
+def test_symmetric_mode_is_order_invariant():
+    data = latent_study(25)
+    X = data.X
+    d = X.shape[1] // 2
+    swapped = np.hstack([X[:, d:], X[:, :d]])
+    model = PairClassifier(pair_mode="symmetric").fit(X, data.labels)
+    np.testing.assert_allclose(model.predict_proba(X), model.predict_proba(swapped), atol=1e-12)
+
+
+def test_classifier_beats_the_majority_class_on_a_learnable_study():
+    data = latent_study(40, seed=1)
+    reports = evaluate(data, PairClassifier(pair_mode="symmetric"), protocols=("repeated",), n_repeats=2, n_boot=200)
+    tables = reports["repeated"]
+    assert tables["MLP (paper)"].loc["macro avg", "f1"] > tables["majority class"].loc["macro avg", "f1"] + 0.1
+    text = format_table(tables, "repeated")
+    for row in ("similar", "dissimilar", "avg / total", "majority class", "logistic regression", "distance threshold"):
+        assert row in text
+
+
+def test_bootstrap_interval_brackets_the_estimate():
+    data = latent_study(25)
+    report = class_report(cross_validate_pairs(DistanceThresholdClassifier(), data, "repeated", n_repeats=2),
+                          n_boot=300)
+    for metric in ("precision", "recall", "f1"):
+        assert np.all(report[f"{metric}_lo"] <= report[metric] + 1e-12)
+        assert np.all(report[metric] <= report[f"{metric}_hi"] + 1e-12)
+        assert np.all((report[f"{metric}_lo"] >= 0) & (report[f"{metric}_hi"] <= 1))
+    assert report.loc["similar", "support"] + report.loc["dissimilar", "support"] == len(data.labels)
+
+
+def walker_study(n_participants: int, seed: int) -> PairData:
+    """Part A's simulated participants judging procedural walkers; the classifier sees the walker's
+    style parameters with measurement noise (what a perfect descriptor would give)."""
+    study = simulate_study(n_participants, seed=seed)
+    index = {g: k for k, g in enumerate(study.gaits.ids)}
+    labelled = study.web().labelled_pairs()
+    return PairData(study.gaits.features("params", seed=seed), [(index[i], index[j]) for i, j, _ in labelled],
+                    [lab for *_, lab in labelled], study.gaits.ids)
+
+
+def test_grouped_f1_rises_with_a_larger_study():
+    """25 participants (the paper's size, ~115 labelled pairs) vs 60: more gaits to learn from → better
+    on unseen gaits. Averaged over 4 simulated studies each, as one study's grouped F1 swings ±0.1."""
+    def grouped_f1(n: int) -> float:
+        scores = []
+        for seed in range(4):
+            result = cross_validate_pairs(PairClassifier(pair_mode="symmetric"), walker_study(n, seed), "grouped",
+                                          n_repeats=3, seed=seed)
+            scores.append(class_report(result, n_boot=1).loc["macro avg", "f1"])
+        return float(np.mean(scores))
+
+    small, large = grouped_f1(25), grouped_f1(60)
+    print(f"grouped-CV macro F1: 25 participants {small:.3f}, 60 participants {large:.3f}")
+    assert large > small + 0.04
+
+
+def test_bad_training_sets_are_clear_errors():
+    table = np.random.default_rng(0).normal(size=(4, 3))
+    with pytest.raises(GaitwebError, match="only the label"):
+        PairClassifier().fit(stack_pairs(table, [(0, 1), (2, 3)]), np.array([SIMILAR, SIMILAR]))
+    with pytest.raises(GaitwebError, match="even number of columns"):
+        PairClassifier().fit(np.zeros((2, 5)), np.array([SIMILAR, DISSIMILAR]))
+    with pytest.raises(GaitwebError, match="labels must be"):
+        PairData(table, [(0, 1)], [3])
+    with pytest.raises(GaitwebError, match="grouped 4-fold CV needs at least 8 gaits"):
+        cross_validate_pairs(PairClassifier(), PairData(table, [(0, 1), (2, 3)], [1, -1]), "grouped", n_splits=4)
