@@ -287,6 +287,7 @@ _CONTACT_M = 0.002          # a foot point this close to the floor is in contact
 _SWING_CLEARANCE_M = 0.012  # least height of the swinging foot at mid-swing
 _KNEE_SOFTNESS_M = 0.012    # the pelvis rides this much below straight-leg height (a soft stance knee)
 _MIN_KNEE_DEG = 4.0         # a planted leg never straightens beyond this knee flexion
+_RELEASE_S = 0.2            # after lift-off the stance correction fades out over this time
 
 
 def foot_points(params: WalkerParams, motion: Motion) -> np.ndarray:
@@ -354,7 +355,7 @@ def _contact_velocity(points: np.ndarray, fps: float) -> np.ndarray:
 def _foot_targets(params: WalkerParams, motion: Motion, leg_phase: np.ndarray) -> np.ndarray:
     """Ankle displacement (F, 2, 3) that plants each foot: in stance its contact point is held where it
     touched down and on the floor; in swing the foot is kept above the floor and the stance correction
-    is eased out over 0.2 s."""
+    is eased out over ``_RELEASE_S``."""
     fps, n = motion.fps, motion.n_frames
     points = foot_points(params, motion)
     low = points[..., 1].min(axis=2)
@@ -373,8 +374,8 @@ def _foot_targets(params: WalkerParams, motion: Motion, leg_phase: np.ndarray) -
         starts, ends = _runs(lock[:, f] > 0)
         for first, last in zip(starts, ends, strict=True):      # one pass per step, not per frame
             shift[first:last + 1, f] = -(travelled[first:last + 1] - travelled[first])
-            ease = _smoothstep(1.0 - (frames[last + 1:] - last) / (0.2 * fps))
-            shift[last + 1:, f] += shift[last, f] * ease[:, None]
+            release = frames[last + 1:last + 1 + int(np.ceil(_RELEASE_S * fps))]
+            shift[release, f] += shift[last, f] * _smoothstep(1.0 - (release - last) / (_RELEASE_S * fps))[:, None]
     swing = np.clip((leg_phase - params.stance_fraction) / (1 - params.stance_fraction), 0.0, 1.0)
     clearance = _SWING_CLEARANCE_M * np.sqrt(np.sin(np.pi * swing))    # lands at heel strike, not before
     shift[..., 1] = hold * -low + (1 - hold) * np.maximum(0.0, clearance - low)
