@@ -137,12 +137,14 @@ def simulate_study_command(participants: int, gaits_per_gender: int, seed: int, 
 @click.option("--features", type=click.Choice(["descriptor", "params", "embedding"]), default="descriptor",
               show_default=True, help="What the classifier sees of each gait.")
 @click.option("--protocol", type=click.Choice(["grouped", "repeated"]), default="grouped", show_default=True)
-@click.option("--repeats", type=int, default=3, show_default=True)
-@click.option("--target-f1", type=float, default=None, help="Report whether the macro F1's lower bound reaches it.")
+@click.option("--repeats", type=int, default=3, show_default=True, help="Cross-validation trials per study.")
+@click.option("--studies", "n_studies", type=int, default=1, show_default=True,
+              help="Simulated studies per participant count (power = share reaching --target-f1).")
+@click.option("--target-f1", type=float, default=None, help="Macro F1 a study should reach.")
 @click.option("-o", "--output", type=click.Path(dir_okay=False, path_type=Path), default=None,
               help="Also write the curve as CSV.")
 def power_command(counts: str, gaits_per_gender: int, seed: int, features: str, protocol: str, repeats: int,
-                  target_f1: float | None, output: Path | None) -> None:
+                  n_studies: int, target_f1: float | None, output: Path | None) -> None:
     """How does cross-validated F1 grow with the number of participants?"""
     from .simulate import power_curve
 
@@ -151,7 +153,7 @@ def power_command(counts: str, gaits_per_gender: int, seed: int, features: str, 
     except ValueError:
         raise GaitwebError(f"--participants: {counts!r} is not a comma-separated list of integers") from None
     curve = power_curve(participant_counts, gaits_per_gender=gaits_per_gender, seed=seed, features=features,
-                        protocol=protocol, n_repeats=repeats, target_f1=target_f1)
+                        protocol=protocol, n_repeats=repeats, n_studies=n_studies, target_f1=target_f1)
     click.echo(curve.to_string(index=False, float_format=lambda x: f"{x:.3f}"))
     if output is not None:
         curve.to_csv(output, index=False)

@@ -257,40 +257,55 @@ def simulate_study(n_participants: int = 25, gaits_per_gender: int = 5, seed: in
     return SimulatedStudy(answers, truth, gaits, model)
 
 
-def power_curve(participant_counts: Sequence[int], *, gaits_per_gender: int = 5, seed: int = 0,
-                model: ParticipantModel | None = None, classifier=None, protocol: str = "grouped",
-                features: str = "descriptor", n_splits: int = 4, n_repeats: int = 3, n_boot: int = 200,
-                target_f1: float | None = None, source: str = "walker") -> pd.DataFrame:
-    """Grouped-CV F1 of the pair classifier on simulated studies of growing size.
+def study_pairs(simulated: SimulatedStudy) -> tuple[np.ndarray, np.ndarray]:
+    """The labelled pairs of a simulated study (paper rule) as gait-index pairs (n, 2) and labels ±1."""
+    index = {gait_id: i for i, gait_id in enumerate(simulated.gaits.ids)}
+    labelled = simulated.web().labelled_pairs()
+    pairs = np.array([(index[i], index[j]) for i, j, _ in labelled], dtype=int).reshape(-1, 2)
+    return pairs, np.array([lab for _, _, lab in labelled], dtype=int)
 
-    For each participant count a fresh study is simulated (same ``seed``, so smaller studies are not
-    nested in larger ones), its labelled pairs (paper rule) are evaluated with
+
+def power_curve(participant_counts: Sequence[int], *, gaits_per_gender: int = 5, seed: int = 0,
+                n_studies: int = 1, model: ParticipantModel | None = None, classifier=None,
+                protocol: str = "grouped", features: str = "descriptor", n_splits: int = 4, n_repeats: int = 3,
+                n_boot: int = 200, target_f1: float | None = None, source: str = "walker") -> pd.DataFrame:
+    """Cross-validated F1 of the pair classifier on simulated studies of growing size: a power analysis.
+
+    For each participant count, ``n_studies`` studies are simulated (seeds ``seed``, ``seed + 1``, …; a
+    smaller study is not nested in a larger one), their labelled pairs (paper rule) evaluated with
     `analysis.evaluation.cross_validate_pairs` under ``protocol`` and summarized with `class_report`.
-    ``reaches_target`` says whether the lower 95 % bound of the macro F1 reaches ``target_f1``.
+    One row per count: pair counts and F1 (similar, dissimilar, macro) averaged over the studies;
+    ``*_lo``/``*_hi`` are the studies' mean 95 % bootstrap bounds (the uncertainty of one such study),
+    ``f1_macro_sd`` the spread between studies. With ``target_f1``, ``power`` is the share of
+    simulated studies whose macro F1 reaches it — "how many participants until F1 reaches x?".
     """
     from .classifier import PairClassifier
     from .evaluation import PairData, class_report, cross_validate_pairs
 
+    if n_studies < 1:
+        raise GaitwebError(f"n_studies must be at least 1, got {n_studies}")
     classifier = classifier or PairClassifier()
     rows = []
     for count in participant_counts:
-        simulated = simulate_study(count, gaits_per_gender, seed, model=model, source=source)
-        web = simulated.web()
-        index = {gait_id: i for i, gait_id in enumerate(simulated.gaits.ids)}
-        labelled = web.labelled_pairs()
-        pairs = np.array([(index[i], index[j]) for i, j, _ in labelled], dtype=int).reshape(-1, 2)
-        labels = np.array([lab for _, _, lab in labelled], dtype=int)
-        row = {"n_participants": count, "n_answers": len(simulated.answers), "n_labelled": len(labels),
-               "n_similar": int((labels == -1).sum()), "n_dissimilar": int((labels == 1).sum())}
-        data = PairData(simulated.gaits.features(features, seed=seed), pairs, labels, simulated.gaits.ids)
-        report = class_report(cross_validate_pairs(classifier, data, protocol, n_splits=n_splits,
-                                                   n_repeats=n_repeats, seed=seed), n_boot=n_boot, seed=seed)
-        for name, key in (("macro avg", "macro"), ("similar", "similar"), ("dissimilar", "dissimilar")):
-            row[f"f1_{key}"] = float(report.loc[name, "f1"])
-            row[f"f1_{key}_lo"] = float(report.loc[name, "f1_lo"])
-            row[f"f1_{key}_hi"] = float(report.loc[name, "f1_hi"])
-        row["test_pairs_per_trial"] = float(report.loc["macro avg", "support"])
+        per_study = []
+        for study_seed in range(seed, seed + n_studies):
+            simulated = simulate_study(count, gaits_per_gender, study_seed, model=model, source=source)
+            pairs, labels = study_pairs(simulated)
+            data = PairData(simulated.gaits.features(features, seed=study_seed), pairs, labels, simulated.gaits.ids)
+            report = class_report(cross_validate_pairs(classifier, data, protocol, n_splits=n_splits,
+                                                       n_repeats=n_repeats, seed=study_seed),
+                                  n_boot=n_boot, seed=study_seed)
+            entry = {"n_answers": len(simulated.answers), "n_labelled": len(labels),
+                     "n_similar": int((labels == -1).sum()), "n_dissimilar": int((labels == 1).sum()),
+                     "test_pairs_per_trial": float(report.loc["macro avg", "support"])}
+            for name, key in (("macro avg", "macro"), ("similar", "similar"), ("dissimilar", "dissimilar")):
+                for suffix in ("", "_lo", "_hi"):
+                    entry[f"f1_{key}{suffix}"] = float(report.loc[name, f"f1{suffix}"])
+            per_study.append(entry)
+        studies = pd.DataFrame(per_study)
+        row = {"n_participants": count, "n_studies": n_studies, **studies.mean().to_dict(),
+               "f1_macro_sd": float(studies["f1_macro"].std(ddof=1)) if n_studies > 1 else float("nan")}
         if target_f1 is not None:
-            row["reaches_target"] = row["f1_macro_lo"] >= target_f1
+            row["power"] = float((studies["f1_macro"] >= target_f1).mean())
         rows.append(row)
     return pd.DataFrame(rows)

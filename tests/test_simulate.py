@@ -106,10 +106,12 @@ def test_walker_gaits_become_motion_files(tmp_path):
 
 
 def test_power_curve_runs_grouped_cross_validation():
-    curve = power_curve([16, 60], features="params", n_repeats=2, n_boot=50, target_f1=0.0, seed=0)
-    assert curve["n_participants"].tolist() == [16, 60]
+    curve = power_curve([16, 60], features="params", n_studies=2, n_repeats=1, n_boot=50, target_f1=0.0, seed=0)
+    assert curve["n_participants"].tolist() == [16, 60] and (curve["n_studies"] == 2).all()
     assert (curve["n_labelled"] > 0).all() and curve["n_labelled"].is_monotonic_increasing
     assert ((curve["f1_macro"] >= 0) & (curve["f1_macro"] <= 1)).all()
     assert (curve["f1_macro_lo"] <= curve["f1_macro"]).all() and (curve["f1_macro"] <= curve["f1_macro_hi"]).all()
-    assert curve["reaches_target"].all()
+    assert (curve["power"] == 1.0).all() and np.isfinite(curve["f1_macro_sd"]).all()
     assert curve["test_pairs_per_trial"].iloc[1] > curve["test_pairs_per_trial"].iloc[0]
+    unreachable = power_curve([16], features="params", n_repeats=1, n_boot=20, target_f1=1.01)
+    assert unreachable["power"].tolist() == [0.0] and np.isnan(unreachable["f1_macro_sd"]).all()
