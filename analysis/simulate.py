@@ -199,7 +199,8 @@ def simulate_study(n_participants: int = 25, gaits_per_gender: int = 5, seed: in
                    source: str = "walker", study: str = "simulated", motion_names: bool = True) -> SimulatedStudy:
     """Simulate a study: each of ``n_participants`` judges ``gaits_per_gender`` other gaits of their gender.
 
-    ``gaits_per_gender`` is capped by the number of other participants of that gender. With
+    ``gaits_per_gender`` is capped by the number of other participants of that gender. A ``gaits`` pool
+    (from `make_gaits`) replaces the one drawn from ``n_participants``, ``seed`` and ``source``. With
     ``motion_names`` the answers name each gait's motion file ``<id>.bvh`` (see `write_motions`).
     The paper's size is about 25 participants × 5 comparisons = 125 answers per question.
     """
