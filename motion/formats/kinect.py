@@ -877,33 +877,22 @@ def _clean(motion: Motion, sensor: str | None, max_gap_s: float) -> tuple[list[M
     foreign = np.zeros(F, bool)
     switches = detect_body_switches(motion)
     if switches:
-        flags.append("body_switch")
-        starts = [0] + [k for k, _ in switches] + [F]
-        pieces = list(zip(starts[:-1], starts[1:], strict=True))
-        torso = _torso_length(motion)
-        anchor = max(range(len(pieces)), key=lambda i: pieces[i][1] - pieces[i][0])
-        kept = {anchor}
-        pelvis = positions[:, motion.skeleton.canonical["pelvis"]]
-        for direction in (1, -1):
-            last = anchor
-            i = anchor + direction
-            while 0 <= i < len(pieces):
-                if _same_body(pieces[last], pieces[i], pelvis, torso, fps):
-                    kept.add(i)
-                    last = i
-                i += direction
-        for i, (a, b) in enumerate(pieces):
-            if i not in kept:
-                foreign[a:b] = True
+        foreign = _foreign_frames(motion, switches)
         shown = "; ".join(f"frame {k} ({offset + k / fps:.2f} s): {reason}" for k, reason in switches[:3])
         more = f"; … {len(switches) - 3} more" if len(switches) > 3 else ""
-        warn.append(f"sensor switched bodies {len(switches)} time(s): {shown}{more}")
         dropped = true_runs(foreign)
         if dropped:
+            flags.append("body_switch")
+            warn.append(f"sensor switched bodies (or lost the walker) {len(switches)} time(s): {shown}{more}")
             warn.append(
-                f"{int(foreign.sum())} frame(s) showing another body dropped: "
+                f"{int(foreign.sum())} frame(s) not continuing the walker's body (another body) dropped: "
                 + ", ".join(_span(a, b, fps, offset) for a, b in dropped[:4])
                 + (f", … {len(dropped) - 4} more" if len(dropped) > 4 else "")
+            )
+        else:
+            warn.append(
+                f"tracking discontinuity {len(switches)} time(s) ({shown}{more}), judged the same "
+                "person: position continuous and torso length within 15 %"
             )
     positions[foreign] = np.nan
     tracking[foreign] = NOT_TRACKED
@@ -957,6 +946,28 @@ def _clean(motion: Motion, sensor: str | None, max_gap_s: float) -> tuple[list[M
             piece.warnings.append(f"kept {_span(a, b, fps, offset)} of this segment")
         result.append(fill_gaps(piece, max_gap_s))
     return result, warn, sorted(set(flags))
+
+
+def _foreign_frames(motion: Motion, switches: list[tuple[int, str]]) -> np.ndarray:
+    """(F,) mask of the frames that show someone else: the pieces between switches that do not continue
+    the body of the longest piece (see ``_same_body``), walking out from it in both directions."""
+    F = motion.n_frames
+    starts = [0] + [k for k, _ in switches] + [F]
+    pieces = list(zip(starts[:-1], starts[1:], strict=True))
+    torso = _torso_length(motion)
+    pelvis = motion.positions[:, motion.skeleton.canonical["pelvis"]]
+    anchor = max(range(len(pieces)), key=lambda i: pieces[i][1] - pieces[i][0])
+    kept = {anchor}
+    for direction in (1, -1):
+        last = anchor
+        for i in range(anchor + direction, len(pieces) if direction > 0 else -1, direction):
+            if _same_body(pieces[last], pieces[i], pelvis, torso, motion.fps):
+                kept.add(i)
+                last = i
+    foreign = np.zeros(F, bool)
+    for i, (a, b) in enumerate(pieces):
+        foreign[a:b] |= i not in kept
+    return foreign
 
 
 def _same_body(
