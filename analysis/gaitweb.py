@@ -138,7 +138,10 @@ class GaitWeb:
         table["response"] = checked_levels(table["response"], "column 'response'", where)
         table["own_side"] = [check_side(s, w, "column 'own_side'")
                              for s, w in zip(table["own_side"], where, strict=True)]
-        table["recoded"] = recode_series(table["response"], table["own_side"]).to_numpy()
+        recoded = recode_series(table["response"], table["own_side"]).to_numpy()
+        if "recoded" in table:
+            _check_given_recoded(table, recoded, where)
+        table["recoded"] = recoded
         if "response_time_s" in table:
             table["response_time_s"] = _checked_times(table["response_time_s"], where)
         same = (table["participant"] == table["reference"]).to_numpy()
@@ -406,6 +409,17 @@ def _require_present(table: pd.DataFrame, columns: Sequence[str], where: Sequenc
         empty = table[column].isna().to_numpy()
         if empty.any():
             raise ResponsesError(f"{where[int(np.flatnonzero(empty)[0])]}: column {column!r} is empty")
+
+
+def _check_given_recoded(table: pd.DataFrame, recoded: np.ndarray, where: Sequence[str]) -> None:
+    """A ``recoded`` value in the input must agree with its response and own_side (it is recomputed)."""
+    given = pd.to_numeric(table["recoded"], errors="coerce").to_numpy(dtype=float)
+    wrong = table["recoded"].notna().to_numpy() & ~(given == recoded)
+    if wrong.any():
+        i = int(np.flatnonzero(wrong)[0])
+        raise ResponsesError(f"{where[i]}: column 'recoded' {table['recoded'].iat[i]!r} disagrees with response "
+                             f"{table['response'].iat[i]} shown with the own gait on the {table['own_side'].iat[i]} "
+                             f"(recoded {recoded[i]})")
 
 
 def _checked_times(values: pd.Series, where: Sequence[str]) -> pd.Series:

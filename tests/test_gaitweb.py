@@ -183,3 +183,12 @@ def test_semicolon_and_tab_files_are_read(tmp_path):
         path.write_text(delimiter.join(["participant", "reference", "question", "response", "own_side"])
                         + "\n" + delimiter.join(["A", "B", "Q2", "6", "right"]) + "\n", encoding="utf-8")
         assert GaitWeb.read(path).labelled_pairs() == [("A", "B", 1)]
+
+
+def test_a_given_recoded_column_must_agree(tmp_path):
+    header = "participant,reference,question,response,own_side,recoded"
+    good = write_csv(tmp_path / "good.csv", ["A,B,Q2,3,right,5", "B,A,Q2,3,left,"], header)
+    assert GaitWeb.read(good).graph.edges["A", "B", "good"]["q2"] == 5
+    bad = write_csv(tmp_path / "bad.csv", ["A,B,Q2,3,right,5", "B,A,Q2,3,right,3"], header)
+    with pytest.raises(ResponsesError, match=r"bad\.csv:3: column 'recoded' '3' disagrees with response 3"):
+        GaitWeb.read(bad)
