@@ -16,13 +16,13 @@ from sqlalchemy import func, select
 from sqlalchemy.orm import Session, aliased
 
 from . import pipeline
-from .models import Participant, Response, Study, Trial
+from .models import Participant, Response, Study, Trial, TrialEvent
 from .security import as_utc
 
 TIDY_COLUMNS = ("study", "participant", "gender", "reference", "reference_gender", "section", "kind",
                 "position", "question", "response", "own_side", "recoded", "label", "chose_own",
                 "response_time_s", "answered_at", "updated_at", "left", "right", "motion", "reference_motion",
-                "excluded", "reference_excluded")
+                "excluded", "reference_excluded", "playback_errors")
 QUESTION_NAMES = {"q1": "Q1", "q2": "Q2", "choice": "choice"}
 
 
@@ -40,11 +40,13 @@ def tidy_responses(db: Session, study: Study) -> pd.DataFrame:
         .outerjoin(other, Trial.other_id == other.id)
         .where(Participant.study_id == study.id)
         .order_by(Participant.code, Trial.position, Response.question)).all()
+    failures = dict(db.execute(select(TrialEvent.trial_id, func.count()).join(Participant)
+                               .where(Participant.study_id == study.id, TrialEvent.event == "error")
+                               .group_by(TrialEvent.trial_id)).all())
     records = []
     for response, trial, person, rival in rows:
         question = QUESTION_NAMES[response.question]
-        reference = rival.code if rival is not None else (
-            person.code if trial.kind == "catch" else f"{study.section1_b}")
+        reference = rival.code if rival is not None else (person.code if trial.kind == "catch" else study.section1_b)
         records.append({
             "study": study.name, "participant": person.code, "gender": person.gender, "reference": reference,
             "reference_gender": rival.gender if rival is not None else person.gender,
@@ -55,7 +57,8 @@ def tidy_responses(db: Session, study: Study) -> pd.DataFrame:
             "answered_at": as_utc(response.created_at).isoformat(), "updated_at": as_utc(response.updated_at).isoformat(),
             "left": _side(trial.left), "right": _side(trial.right), "motion": person.walk_hash,
             "reference_motion": rival.walk_hash if rival is not None else None,
-            "excluded": person.excluded, "reference_excluded": bool(rival.excluded) if rival is not None else False})
+            "excluded": person.excluded, "reference_excluded": bool(rival.excluded) if rival is not None else False,
+            "playback_errors": failures.get(trial.id, 0)})
     table = pd.DataFrame.from_records(records, columns=[c for c in TIDY_COLUMNS if c not in ("recoded", "label")])
     return pipeline.recoded_and_labels(table)[list(TIDY_COLUMNS)]
 

@@ -7,8 +7,8 @@ import pytest
 from sqlalchemy import func, select
 from study_support import build_study, csrf_of, enter, make_config
 
-from study import create_app, db
-from study.models import Participant, Response, ResponseAudit, Trial
+from study import create_app, db, exports
+from study.models import Participant, Response, ResponseAudit, Study, Trial
 
 
 @pytest.fixture
@@ -152,3 +152,22 @@ def test_withdrawal_deletes_answers_and_gaitweb_edges(app, study):
         assert person.withdrawn_at is not None and person.token_hash is None
     assert [trial for _, trial in left] == [b_about_c.id]  # A's answers and B's edge about A are gone
     assert a.get("/p/").status_code == 404
+
+
+def test_playback_failures_are_kept_with_the_trial_data(app, study):
+    study_id, links = study
+    client = app.test_client()
+    token = enter(client, links["A"])
+    mine, theirs = trials_of(app, "A")[0], trials_of(app, "B")[0]
+    for event in ("error", "replay", "error"):
+        assert client.post("/api/events", json={"trial_id": mine.id, "event": event, "detail": "4"},
+                           headers={"X-CSRFToken": token}).status_code == 200
+    assert client.post("/api/events", json={"trial_id": theirs.id, "event": "error"},
+                       headers={"X-CSRFToken": token}).status_code == 400
+    assert client.post("/api/events", json={"trial_id": mine.id, "event": "hacked"},
+                       headers={"X-CSRFToken": token}).status_code == 400
+    assert answer(client, token, mine, "choice", 1, "after-errors").status_code == 200
+    with app.app_context():
+        s = db.session()
+        tidy = exports.tidy_responses(s, s.get(Study, study_id))
+    assert tidy.loc[tidy["position"] == 0, "playback_errors"].tolist() == [2]
