@@ -14,7 +14,7 @@ from pathlib import Path
 import click
 
 from .cycles import FEET, find_cycles
-from .errors import GaitwebError, MotionFormatError
+from .errors import GaitwebError, MissingJointsError, MotionFormatError, NotEnoughDataError
 from .formats import UNIT_SCALES
 from .io import load, load_segments, save_bvh
 from .motion import Motion
@@ -35,10 +35,14 @@ def describe_file(path: str | Path, *, asf: str | None = None, units: str | None
     first = segments[0]
     sk = first.skeleton
     warnings: list[str] = []
-    cycles, rejected = [], {}
+    cycles, rejected, notes = [], {}, []
     for index, segment in enumerate(segments):
         warnings.extend(w for w in segment.warnings if w not in warnings)
-        search = find_cycles(segment)
+        try:
+            search = find_cycles(segment)
+        except (MissingJointsError, NotEnoughDataError) as err:   # a valid file with nothing to walk on
+            notes.append(f"segment {index}: {err}" if len(segments) > 1 else str(err))
+            continue
         offset = float(segment.meta.get("start_s", 0.0)) if len(segments) > 1 else 0.0
         for cycle in search.cycles:
             entry = cycle.as_dict()
@@ -62,6 +66,7 @@ def describe_file(path: str | Path, *, asf: str | None = None, units: str | None
         "flags": sorted({f for s in segments for f in s.meta.get("flags", [])}),
         "cycles": cycles,
         "rejected_cycles": rejected,
+        "cycle_notes": notes,
     }
 
 
@@ -83,6 +88,8 @@ def _print_info(info: dict) -> None:
         where = f" [segment {c['segment']}]" if info["segments"] > 1 else ""
         echo(f"    {c['foot']:<5} toe-off {c['start_s']:7.3f} s  frames {c['start_frame']:8.2f}–{c['end_frame']:8.2f}"
              f"  {c['duration_s']:.3f} s{where}")
+    for note in info["cycle_notes"]:
+        echo(f"  no gait cycles: {note}")
     if info["rejected_cycles"]:
         left_out = ", ".join(f"{reason} {n}" for reason, n in sorted(info["rejected_cycles"].items()))
         echo(f"  left out: {left_out}")

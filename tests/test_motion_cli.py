@@ -141,3 +141,16 @@ def test_installed_command_prints_no_traceback(tmp_path):
                             timeout=120)
     assert result.returncode == 2
     assert "Traceback" not in result.stderr and result.stderr.count("\n") == 1
+
+
+def test_info_describes_every_edge_file_even_without_legs(capsys, shared_data):
+    files = sorted(p for p in (shared_data / "edge").rglob("*") if p.is_file() and p.suffix != ".asf")
+    code, out, err = gaitweb(capsys, "motion", "info", "--json", *map(str, files))
+    assert code == 0, err
+    infos = {Path(i["file"]).name: i for i in json.loads(out)}
+    assert len(infos) == len(files)
+    assert infos["sinusoidal.bvh"]["cycles"] == [] and "pelvis" in infos["sinusoidal.bvh"]["cycle_notes"][0]
+    assert "too few" in infos["rest.bvh"]["cycle_notes"][0]
+    assert len(infos["walk.bvh"]["cycles"]) >= 2                     # lower-body-only CMU walk
+    code, _, err = gaitweb(capsys, "motion", "info", str(shared_data / "edge/fairmotion/01.asf"))
+    assert code == 2 and "only a skeleton" in err
