@@ -412,6 +412,19 @@ def test_synthetic_bystander_switch_is_flagged_and_cut(tmp_path):
     assert any("another body" in w for w in m.warnings)
 
 
+def test_synthetic_switch_to_a_taller_body_nearby_is_caught_by_its_torso(tmp_path):
+    truth = synthetic_walk()
+    pelvis = truth[:, :1]
+    taller = pelvis + 1.35 * (truth - pelvis) + np.array([0.2, 0.0, 0.0])  # no jump, a bigger skeleton
+    mixed = truth.copy()
+    mixed[70:] = taller[70:]
+    assert np.linalg.norm(mixed[70, 0] - mixed[69, 0]) < 0.3
+    m = read_kinect(write_wide(tmp_path / "taller.csv", to_camera(mixed)))[0]
+    assert "body_switch" in m.meta["flags"]
+    assert any("torso length changed" in w for w in m.warnings)
+    assert m.n_frames <= 72
+
+
 def test_synthetic_leg_dropout_is_flagged_and_trimmed(tmp_path):
     truth = synthetic_walk()
     camera = to_camera(truth)

@@ -732,8 +732,26 @@ def detect_body_switches(motion: Motion) -> list[tuple[int, str]]:
         for k in np.flatnonzero(ratio > threshold):
             peak = k + int(np.argmax(ratio[k : k + window]))
             if peak == k and not any(abs(peak - s) < window for s in switches):
-                switches[peak] = f"the torso length changed from {before[peak]:.2f} to {after[peak]:.2f} m"
+                step = _step_position(torso, peak, window)
+                switches[step] = f"the torso length changed from {before[peak]:.2f} to {after[peak]:.2f} m"
     return sorted(switches.items())
+
+
+def _step_position(series: np.ndarray, near: int, window: int) -> int:
+    """Frame within ``window`` of ``near`` that best splits ``series`` into two levels (least absolute
+    deviation from each side's median), to place a step that windowed medians only locate roughly."""
+    lo, hi = max(near - 2 * window, 0), min(near + 2 * window, len(series))
+    values = series[lo:hi]
+    best, best_cost = near, np.inf
+    for cut in range(max(near - window, lo + 2), min(near + window, hi - 2) + 1):
+        left, right = values[: cut - lo], values[cut - lo :]
+        left, right = left[np.isfinite(left)], right[np.isfinite(right)]
+        if len(left) < 2 or len(right) < 2:
+            continue
+        cost = np.abs(left - np.median(left)).sum() + np.abs(right - np.median(right)).sum()
+        if cost < best_cost:
+            best, best_cost = cut, cost
+    return best
 
 
 def detect_leg_dropout(motion: Motion, sensor: str | None, max_inferred_s: float = 0.5) -> np.ndarray:
