@@ -495,6 +495,24 @@ def test_json_form_round_trip(tmp_path):
     assert np.allclose(joint(m, "FootLeft"), truth[:, V2_NAMES.index("FootLeft")])
 
 
+@pytest.mark.parametrize(
+    "style, separator",
+    [("{j}_{a}", ","), ("{j} {a}", "\t"), ("{j}{a}", ";"), ("{j}.{a}", ","), ("{j}_{a}", " ")],
+)
+def test_column_spellings_and_delimiters(tmp_path, style, separator):
+    camera = to_camera(synthetic_walk(duration=2.0))
+    header = ["time"] + [
+        style.format(j=n, a=a.lower() if "." in style else a) for n in V2_NAMES for a in "XYZ"
+    ]
+    rows = [[f"{i / 30:.4f}"] + [f"{v:.6f}" for v in frame.ravel()] for i, frame in enumerate(camera)]
+    path = tmp_path / "styles.txt"
+    path.write_text("\n".join(separator.join(r) for r in [header, *rows]))
+    m = read_kinect(path, clean=False, walker_frame=False)[0]
+    ours = np.stack([joint(m, n) for n in V2_NAMES], axis=1)
+    assert np.allclose(ours, camera, atol=1e-6)
+    assert m.meta["time_unit"] == "s"
+
+
 @pytest.mark.parametrize("unit, scale", [("s", 1.0), ("ms", 1e3), ("ticks", 1e7)])
 def test_time_units_are_told_from_magnitudes(tmp_path, unit, scale):
     camera = to_camera(synthetic_walk(duration=2.0))
