@@ -143,7 +143,6 @@ class _Signals:
     heel: dict[str, np.ndarray]         # foot → (F,) low-passed (ankle − pelvis) · direction, metres
     toe: dict[str, np.ndarray]          # foot → (F,) low-passed (toe − pelvis) · direction, metres
     heading: np.ndarray                 # (F,) unwrapped walking direction, radians about +Y from +Z
-    pelvis_speed: np.ndarray            # (F,) smoothed horizontal pelvis speed, m/s
     pelvis: np.ndarray                  # (F, 3) bridged pelvis path
 
 
@@ -225,7 +224,7 @@ def _signals(motion: Motion, cutoff_hz: float) -> _Signals:
         heel[foot] = _smooth(np.einsum("fk,fk->f", bridged[foot]["ankle"] - pelvis, direction), fps, cutoff_hz)
         toe[foot] = _smooth(np.einsum("fk,fk->f", bridged[foot]["toe"] - pelvis, direction), fps, cutoff_hz)
     valid = {foot: _short_gaps_bridged(v, max_gap) for foot, v in raw_valid.items()}
-    return _Signals(fps=fps, valid=valid, heel=heel, toe=toe, heading=heading, pelvis_speed=speed, pelvis=pelvis)
+    return _Signals(fps=fps, valid=valid, heel=heel, toe=toe, heading=heading, pelvis=pelvis)
 
 
 def _directions(motion: Motion, velocity: np.ndarray, speed: np.ndarray, pelvis: np.ndarray,
