@@ -2,9 +2,10 @@
 floor, optionally rendered as one scene through the renderer.
 
 Seeds are spread over the database by farthest-point sampling in the standardized descriptor space. Each
-seed's family blends the seed with the other walks the classifier calls similar to it, weighted by inverse
-distance, and random-walks those weights. Bodies vary
-too: each member's skeleton is the reference scaled to a height drawn around the reference's.
+seed's family blends the seed (half the weight, more for an outlying seed) with the other walks the
+classifier calls similar to it (the rest, by inverse distance), and random-walks those weights; members
+must stay similar to the seed (checked at the reference body size). Bodies vary too: each accepted member
+is then put on the reference skeleton scaled to a height drawn around the reference's, and planted again.
 """
 
 from __future__ import annotations
@@ -21,10 +22,12 @@ from motion.errors import GaitwebError
 
 from .blend import inverse_distance_weights
 from .database import GaitDatabase, descriptor_distances
-from .family import grow_family
-from .pipeline import K_FALLBACK, MAX_BLEND, OUTPUT_FPS, SimilarityModel
+from .family import Member, grow_family
+from .pipeline import K_FALLBACK, MAX_BLEND, OUTPUT_FPS, SimilarityModel, gait_from_weights, output_descriptor
 
 MEMBERS_PER_SEED = 4
+SEED_SHARES = (0.5, 0.7, 0.85)
+EPSILON_RETRIES = 2
 HEIGHT_SPREAD = 0.06
 LANE_M = 1.2
 ROW_M = 1.8
@@ -43,10 +46,11 @@ def spread_seeds(database: GaitDatabase, n: int) -> list[int]:
     return chosen
 
 
-def seed_blend(database: GaitDatabase, model: SimilarityModel, seed_index: int) -> tuple[np.ndarray, np.ndarray, str]:
-    """(indices, weights, mode) to blend around a seed walk: the seed and the other walks the model calls
-    similar to it (the nearest others when none is), by inverse distance, the seed counted at half the
-    nearest other's distance (at its true distance, 0, it would take all the weight)."""
+def seed_blend(database: GaitDatabase, model: SimilarityModel, seed_index: int,
+               share: float = 0.5) -> tuple[np.ndarray, np.ndarray, str]:
+    """(indices, weights, mode) to blend around a seed walk: the seed with ``share`` of the weight and
+    the other walks the model calls similar to it (the nearest others when none is) sharing the rest by
+    inverse distance, so members stay near their seed while the random walk varies them."""
     x = database.descriptors[seed_index]
     others = np.array([i for i in range(len(database)) if i != seed_index], dtype=int)
     if len(others) == 0:
@@ -58,8 +62,8 @@ def seed_blend(database: GaitDatabase, model: SimilarityModel, seed_index: int) 
         pick, mode = similar[np.argsort(d[similar], kind="stable")[:MAX_BLEND - 1]], "similar"
     else:
         pick, mode = np.argsort(d, kind="stable")[:K_FALLBACK], "fallback_nearest"
-    distances = np.concatenate([[0.5 * max(float(d[pick].min()), 1e-6)], d[pick]])
-    return np.concatenate([[seed_index], others[pick]]), inverse_distance_weights(distances), mode
+    weights = np.concatenate([[share], (1 - share) * inverse_distance_weights(np.maximum(d[pick], 1e-9))])
+    return np.concatenate([[seed_index], others[pick]]), weights, mode
 
 
 def crowd(database: GaitDatabase, model: SimilarityModel, *, count: int, epsilon: float = 0.2, seed: int = 0,
@@ -74,15 +78,14 @@ def crowd(database: GaitDatabase, model: SimilarityModel, *, count: int, epsilon
     for seed_index, size in zip(seeds, sizes, strict=True):
         if size == 0:
             continue
-        indices, weights, mode = seed_blend(database, model, seed_index)
         heights = np.clip(1.0 + HEIGHT_SPREAD * rng.standard_normal(size), 0.85, 1.15)
-        members = []
+        members, weights = [], None
         for h in heights:
-            grown, _, _ = grow_family(database.descriptors[seed_index], database, model, indices, weights,
-                                      database.skeleton.scaled(float(h)), count=1, epsilon=epsilon,
-                                      seed=int(rng.integers(1 << 31)), n_cycles=n_cycles, fps=fps)
-            members.append(grown[0])
-            weights = grown[0].weights
+            member, indices, mode = grow_member(database, model, seed_index, weights, epsilon,
+                                                int(rng.integers(1 << 31)), n_cycles, fps)
+            weights = member.weights
+            resized, _ = gait_from_weights(database, indices, weights, database.skeleton.scaled(float(h)), n_cycles, fps)
+            members.append(Member(resized, weights, output_descriptor(resized), member.probability))
         groups.append({"seed": database.info[seed_index]["id"], "mode": mode, "members": size,
                        "blended_walks": [database.info[i]["id"] for i in indices],
                        "height_scales": heights.round(4).tolist()})
@@ -96,6 +99,26 @@ def crowd(database: GaitDatabase, model: SimilarityModel, *, count: int, epsilon
               "median_pairwise_distance": float(np.median(pairwise)) if pairwise.size else None,
               "all_distinct": bool(pairwise.size == 0 or pairwise.min() > 1e-6)}
     return placed, report
+
+
+def grow_member(database: GaitDatabase, model: SimilarityModel, seed_index: int, weights: np.ndarray | None,
+                epsilon: float, seed: int, n_cycles: int, fps: float) -> tuple[Member, np.ndarray, str]:
+    """The next member of a seed's family (and the walks it blends, and how they were chosen). It steps from
+    ``weights`` (the previous member's) when given; if no step stays similar to the seed, ε is halved, and
+    for a first member the seed's share is raised (an outlying seed is far from every other walk)."""
+    shares = SEED_SHARES[:1] if weights is not None else SEED_SHARES
+    last_error = None
+    for share in shares:
+        indices, start, mode = seed_blend(database, model, seed_index, share)
+        start = start if weights is None else weights
+        for halvings in range(EPSILON_RETRIES + 1):
+            try:
+                grown, _, _ = grow_family(database.descriptors[seed_index], database, model, indices, start, database.skeleton,
+                                          count=1, epsilon=epsilon / 2 ** halvings, seed=seed, n_cycles=n_cycles, fps=fps)
+                return grown[0], indices, mode
+            except GaitwebError as err:
+                last_error = err
+    raise GaitwebError(f"crowd: no member similar to seed {database.info[seed_index]['id']}: {last_error}")
 
 
 def place(motion: Motion, k: int, count: int, rng: np.random.Generator) -> Motion:

@@ -1,7 +1,7 @@
 """Leave-one-subject-out evaluation of synthesis (the paper's claim of section 6.3, checked numerically).
 
 For each held-out subject: the database and the pair classifier are built from the *other* subjects only;
-a noisy capture of the subject's walk (the Kinect-like noise model of ``motion.walker.kinect_capture``
+a noisy capture of the subject's walk (the Kinect-like noise model of ``motion.noise.kinect_capture``
 applied to the clean recording, since no subject of the clean recordings also has a real Kinect take)
 is the query; the synthesized gait succeeds when its descriptor is nearer the subject's clean gait than the
 median database gait is (standardized descriptor distance, the database's scale).
@@ -31,6 +31,7 @@ from analysis.simulate import perceptual_parameters
 from motion import Motion
 from motion.errors import GaitwebError
 from motion.io import load
+from motion.noise import kinect_capture
 from motion.walker import WalkerParams, generate_walker
 
 from .database import GaitDatabase, descriptor_distances, make_entry, reference_skeleton
@@ -91,18 +92,17 @@ class Case:
 
 
 def noisy_capture(motion: Motion, seed: int) -> Motion:
-    """The Kinect-like capture of a clean walk (motion core's noise model)."""
-    from motion.walker import kinect_capture
-
+    """The Kinect-v2-like capture of a clean walk (the motion core's noise model, 30 Hz, jitter, dropouts)."""
     return kinect_capture(motion, seed=seed)
 
 
 def leave_one_subject_out(walks: Sequence[tuple[str, Motion]], *, distance_fn: Callable | None = None,
                           capture: Callable[[Motion, int], Motion] = noisy_capture, seed: int = 0,
-                          n_cycles: int = 3, limit: int | None = None) -> list[Case]:
+                          n_cycles: int = 3, limit: int | None = None, **synthesis_options) -> list[Case]:
     """Run the evaluation over (subject, clean walk) pairs; each subject's first walk is queried.
 
-    ``distance_fn(database) -> (N, N)`` gives the label distances (default: descriptor distances)."""
+    ``distance_fn(database) -> (N, N)`` gives the label distances (default: descriptor distances);
+    ``synthesis_options`` go to :func:`synthesis.pipeline.synthesize` (e.g. ``max_blend``, ``cutoff_hz``)."""
     subjects = [s for s, _ in walks]
     full = GaitDatabase.from_motions([m for _, m in walks], ids=[f"{s}:{m.source}" for s, m in walks],
                                      extra=[{"subject": s} for s in subjects])
@@ -120,7 +120,7 @@ def leave_one_subject_out(walks: Sequence[tuple[str, Motion]], *, distance_fn: C
                                  [s for s, m in zip(subjects, mask, strict=True) if m], seed=seed)
         clean = full.descriptors[query_index]
         noisy = capture(walks[query_index][1], seed + k)
-        motion, report = synthesize(noisy, database, model, n_cycles=n_cycles, quality=False)
+        motion, report = synthesize(noisy, database, model, n_cycles=n_cycles, quality=False, **synthesis_options)
         x_out = output_descriptor(motion)
         d_db = database.distances(clean)
         scale = database.scale

@@ -35,8 +35,9 @@ from .feet import foot_skate, plant_feet, stance_velocity_correction
 from .proportions import adopt_skeleton, fit_to_capture
 
 OUTPUT_FPS = 60.0
-MAX_BLEND = 16
+MAX_BLEND = 5
 K_FALLBACK = 5
+QUERY_CUTOFF_HZ = 6.0
 
 
 class SimilarityModel(Protocol):
@@ -94,13 +95,14 @@ class Query:
     n_cycles: int
 
 
-def read_query(query: Motion | str | os.PathLike, timer: Timer | None = None) -> Query:
+def read_query(query: Motion | str | os.PathLike, timer: Timer | None = None,
+               cutoff_hz: float = QUERY_CUTOFF_HZ) -> Query:
     """Load (when given a path), low-pass filter, cut into cycles and describe a capture."""
     timer = timer or Timer()
     with timer.stage("read"):
         capture = query if isinstance(query, Motion) else load(query)
     with timer.stage("filter"):
-        filtered = lowpass(capture)
+        filtered = lowpass(capture, cutoff_hz=cutoff_hz)
     with timer.stage("cycles"):
         found = [SimpleCycle(c.foot, c.start_frame, c.end_frame) for c in cycles(filtered, foot="left")]
     if not found:
@@ -240,13 +242,14 @@ def output_descriptor(motion: Motion) -> np.ndarray:
 def synthesize(query: Motion | str | os.PathLike, database: GaitDatabase, model: SimilarityModel, *,
                n_cycles: int = 4, dissimilar: bool = False, skeleton: Skeleton | None = None,
                fps: float = OUTPUT_FPS, max_blend: int = MAX_BLEND, k_fallback: int = K_FALLBACK,
-               output: str | os.PathLike | None = None, quality: bool = True) -> tuple[Motion, dict]:
+               output: str | os.PathLike | None = None, quality: bool = True,
+               cutoff_hz: float = QUERY_CUTOFF_HZ) -> tuple[Motion, dict]:
     """The personalized (or most dissimilar) gait for a capture, written to ``output`` as BVH when given,
     and the report (selection, weights, timings, quality figures)."""
     if n_cycles < 1:
         raise GaitwebError(f"--cycles must be at least 1, got {n_cycles}")
     timer = Timer()
-    q = read_query(query, timer)
+    q = read_query(query, timer, cutoff_hz)
     with timer.stage("classify"):
         chosen = select(q.descriptor, database, model, dissimilar=dissimilar, max_blend=max_blend,
                         k_fallback=k_fallback)
