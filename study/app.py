@@ -106,7 +106,7 @@ def _register_blueprints(app: Flask) -> None:
     from .researcher import researcher
 
     app.register_blueprint(participant, url_prefix="/p")
-    app.register_blueprint(researcher, url_prefix="/r")
+    app.register_blueprint(researcher, url_prefix="/researcher")
     app.register_blueprint(api, url_prefix="/api")
 
     @app.get("/")

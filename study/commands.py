@@ -41,7 +41,7 @@ def study_group(ctx: click.Context, instance: str | None) -> None:
 
 
 @study_group.command("create-admin")
-@click.argument("username")
+@click.option("--username", "-u", required=True, help="Login name of the researcher")
 @click.password_option(prompt="Password (at least 10 characters)")
 @click.pass_obj
 def create_admin(app, username: str, password: str) -> None:
@@ -55,17 +55,22 @@ def create_admin(app, username: str, password: str) -> None:
 @click.argument("name")
 @click.option("--seed", type=int, default=0, show_default=True)
 @click.option("--same-gender/--any-gender", default=True, show_default=True)
-@click.option("--pairs", "n_2afc_pairs", type=int, default=4, show_default=True, help="2AFC pairs in section 1")
-@click.option("--cycles-per-clip", type=int, default=3, show_default=True)
+@click.option("--afc-pairs", "--pairs", "n_2afc_pairs", type=int, default=4, show_default=True,
+              help="2AFC pairs in section 1")
+@click.option("--section1", nargs=2, default=("own-gait/own-avatar", "own-gait/generic-avatar"), show_default=True,
+              help="The two conditions section 1 compares")
+@click.option("--cycles", "--cycles-per-clip", "cycles_per_clip", type=int, default=3, show_default=True,
+              help="Gait cycles per clip")
 @click.option("--catch-trials", type=int, default=0, show_default=True)
 @click.option("--repeat-trials", type=int, default=0, show_default=True)
 @click.option("--completion-code", default="")
 @click.option("--completion-url", default="")
 @click.pass_obj
-def create(app, name: str, **settings) -> None:
+def create(app, name: str, section1: tuple[str, str], **settings) -> None:
     """Create a study."""
     with app.app_context():
-        study = operations.create_study(db.session(), {"name": name, **settings})
+        study = operations.create_study(db.session(), {"name": name, "section1_a": section1[0],
+                                                       "section1_b": section1[1], **settings})
         click.echo(f"created study {study.name!r} (id {study.id})")
 
 
@@ -123,7 +128,7 @@ def generate_stimuli(app, study_name: str) -> None:
 @study_group.command("invite")
 @click.argument("study_name")
 @click.option("--base-url", required=True, help="Public address of the app, e.g. https://study.example.org")
-@click.option("--out", type=click.Path(dir_okay=False, path_type=Path), required=True)
+@click.option("--out", "-o", type=click.Path(dir_okay=False, path_type=Path), required=True)
 @click.option("--reissue-started", is_flag=True, help="Also replace links of participants who started")
 @click.pass_obj
 def invite(app, study_name: str, base_url: str, out: Path, reissue_started: bool) -> None:
@@ -140,7 +145,7 @@ def invite(app, study_name: str, base_url: str, out: Path, reissue_started: bool
 
 @study_group.command("export")
 @click.argument("study_name")
-@click.argument("out", type=click.Path(dir_okay=False, path_type=Path))
+@click.option("--out", "-o", type=click.Path(dir_okay=False, path_type=Path), required=True)
 @click.option("--what", type=click.Choice(["responses", "gaitweb"]), default="responses", show_default=True)
 @click.pass_obj
 def export(app, study_name: str, out: Path, what: str) -> None:

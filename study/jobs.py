@@ -83,7 +83,8 @@ def run(app: Flask, job_id: int) -> None:
                            .order_by(Trial.id)).all()
         context = pipeline.RenderContext(
             walks={p.code: (p.walk_path, (p.walk_report or {}).get("asf")) for p in people.values() if p.walk_path},
-            avatars={p.code: p.avatar for p in people.values()}, cycles_per_clip=study.cycles_per_clip)
+            avatars={p.code: p.avatar for p in people.values()}, cycles_per_clip=study.cycles_per_clip,
+            clip_cache=str(Path(app.config["VIDEO_FOLDER"]) / "clips"))
         job.total, job.done = len(trials), 0
         s.commit()
         try:

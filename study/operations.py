@@ -29,6 +29,8 @@ from .security import new_token, token_hash
 GENDERS = ("female", "male", "non-binary")
 AVATAR_COLUMNS = ("height", "build", "skin", "hair", "top", "bottom", "shoes", "hair_style")
 PARTICIPANT_COLUMNS = ("code", "gender", "age", "platform_id", "glb", *(f"avatar_{c}" for c in AVATAR_COLUMNS))
+COLUMN_ALIASES = {"avatar": "glb", "shirt": "avatar_top", "trousers": "avatar_bottom",
+                  **{c: f"avatar_{c}" for c in AVATAR_COLUMNS}}
 PLATFORM_QUERY = {
     "prolific": {"PROLIFIC_PID": "{{%PROLIFIC_PID%}}", "STUDY_ID": "{{%STUDY_ID%}}",
                  "SESSION_ID": "{{%SESSION_ID%}}"},
@@ -113,14 +115,18 @@ def design_of(study: Study) -> Design:
 
 
 def import_participants(db: Session, study: Study, text: str, source: str, base: Path | None = None) -> int:
-    """Add the participants of a CSV (``code,gender[,age,platform_id,glb,avatar_*]``); all or nothing."""
+    """Add the participants of a CSV (``code,gender[,age,platform_id,glb,avatar_*]``); all or nothing.
+
+    Avatar columns may also be named without the prefix (``height``, …), ``shirt``/``trousers`` stand for
+    ``top``/``bottom`` and ``avatar`` for ``glb``."""
     try:
         reader = csv.DictReader(io.StringIO(text.lstrip("\ufeff")))
-        header = [h.strip() for h in reader.fieldnames or []]
+        header = [COLUMN_ALIASES.get(h.strip().lower(), h.strip().lower()) for h in reader.fieldnames or []]
+        reader.fieldnames = header
     except csv.Error as err:
         raise ParticipantImportError(source, [f"not a CSV file ({err})"]) from None
     errors = [f"header: missing column {c!r}" for c in ("code", "gender") if c not in header]
-    errors += [f"header: unknown column {c!r} (known: {', '.join(PARTICIPANT_COLUMNS)})"
+    errors += [f"header: unknown column {c!r} (known: {', '.join(PARTICIPANT_COLUMNS)}, or {', '.join(COLUMN_ALIASES)})"
                for c in header if c not in PARTICIPANT_COLUMNS]
     if errors:
         raise ParticipantImportError(source, errors)

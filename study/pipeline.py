@@ -67,6 +67,7 @@ class RenderContext:
     walks: Mapping[str, tuple[str, str | None]]  # code → (walk path, asf path or None)
     avatars: Mapping[str, dict]  # code → attributes, or {"glb": path}
     cycles_per_clip: int
+    clip_cache: str | None = None  # the renderer's content-addressed clip cache: one clip, many pairs
 
 
 def render_trial(spec: Mapping, out_path: Path, context: RenderContext) -> None:
@@ -102,7 +103,8 @@ def render_trial(spec: Mapping, out_path: Path, context: RenderContext) -> None:
 
     left, right = spec["left"], spec["right"]
     if left["avatar"] == right["avatar"]:
-        clips.render_pair(motion_of(left), motion_of(right), avatar_of(left["avatar"]), out_path, settings, poster=None)
+        clips.render_pair(motion_of(left), motion_of(right), avatar_of(left["avatar"]), out_path, settings,
+                          cache=context.clip_cache, poster=None)
         return
     with tempfile.TemporaryDirectory(prefix="gaitweb-trial-") as scratch:
         halves = [Path(scratch) / "left.mp4", Path(scratch) / "right.mp4"]

@@ -32,8 +32,8 @@ def gaitweb(instance, *args) -> subprocess.CompletedProcess:
 
 
 def test_workflow_from_the_command_line(instance, tmp_path, shared_data):
-    assert invoke(instance, "create-admin", "alice", input="a long password\na long password\n").exit_code == 0
-    assert invoke(instance, "create", "pilot", "--seed", "9", "--pairs", "2").output.startswith("created study 'pilot'")
+    assert invoke(instance, "create-admin", "--username", "alice", input="a long password\na long password\n").exit_code == 0
+    assert invoke(instance, "create", "pilot", "--seed", "9", "--afc-pairs", "2").output.startswith("created study 'pilot'")
     people = tmp_path / "people.csv"
     people.write_text("code,gender\nS07,male\nS08,male\n")
     assert "imported 2" in invoke(instance, "import-participants", "pilot", str(people)).output
@@ -53,7 +53,7 @@ def test_workflow_from_the_command_line(instance, tmp_path, shared_data):
         assert s.scalar(select(Study.seed)) == 9
         assert {p.walk_report["cycles"] for p in s.scalars(select(Participant))} == {2}
     exported = tmp_path / "responses.csv"
-    assert invoke(instance, "export", "pilot", str(exported)).exit_code == 0
+    assert invoke(instance, "export", "pilot", "-o", str(exported)).exit_code == 0
     assert exported.read_text().startswith("study,participant,gender,reference")
 
 

@@ -57,15 +57,15 @@ def test_train_model_action_shows_the_model_card(tmp_path, shared_data):
         s.commit()
         study_id = study.id
     client = app.test_client()
-    token = csrf_of(client.get("/r/login").text)
-    client.post("/r/login", data={"username": "alice", "password": "correct horse battery", "csrf_token": token})
-    response = client.post(f"/r/studies/{study_id}/train", data={"csrf_token": csrf_of(client.get("/r/").text)})
+    token = csrf_of(client.get("/researcher/login").text)
+    client.post("/researcher/login", data={"username": "alice", "password": "correct horse battery", "csrf_token": token})
+    response = client.post(f"/researcher/studies/{study_id}/train", data={"csrf_token": csrf_of(client.get("/researcher/").text)})
     assert response.status_code == 302
     with app.app_context():
         card = db.session().scalar(select(ModelCard))
         assert card.card["counts"]["gaits"] == 9 and card.card["counts"]["pairs"] == 72
         assert Path(card.path).exists()
-    page = client.get(f"/r/studies/{study_id}")
+    page = client.get(f"/researcher/studies/{study_id}")
     assert "Model card" in page.text and "counts" in page.text
 
 
@@ -76,9 +76,9 @@ def test_train_with_too_few_gaits_says_why(tmp_path):
         operations.create_admin(s, "alice", "correct horse battery")
         study = operations.create_study(s, {"name": "tiny"})
     client = app.test_client()
-    token = csrf_of(client.get("/r/login").text)
-    client.post("/r/login", data={"username": "alice", "password": "correct horse battery", "csrf_token": token})
-    response = client.post(f"/r/studies/{study.id}/train", data={"csrf_token": csrf_of(client.get("/r/").text)})
+    token = csrf_of(client.get("/researcher/login").text)
+    client.post("/researcher/login", data={"username": "alice", "password": "correct horse battery", "csrf_token": token})
+    response = client.post(f"/researcher/studies/{study.id}/train", data={"csrf_token": csrf_of(client.get("/researcher/").text)})
     assert response.status_code == 400 and "no answers to section-2 pairs yet" in response.text
     with app.app_context():
         assert db.session().scalar(select(ModelCard)) is None and db.session().scalar(select(Study.id)) == study.id

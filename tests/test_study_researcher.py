@@ -31,23 +31,23 @@ def client(app):
     client = app.test_client()
     with app.app_context():
         operations.create_admin(db.session(), "alice", "correct horse battery")
-    token = csrf_of(client.get("/r/login").text)
-    client.post("/r/login", data={"username": "alice", "password": "correct horse battery", "csrf_token": token})
+    token = csrf_of(client.get("/researcher/login").text)
+    client.post("/researcher/login", data={"username": "alice", "password": "correct horse battery", "csrf_token": token})
     return client
 
 
-def token_of(client, path: str = "/r/") -> str:
+def token_of(client, path: str = "/researcher/") -> str:
     return csrf_of(client.get(path).text)
 
 
 def new_study(client, **fields) -> int:
-    response = client.post("/r/studies", data={"name": "pilot", "seed": "4", "csrf_token": token_of(client), **fields})
+    response = client.post("/researcher/studies", data={"name": "pilot", "seed": "4", "csrf_token": token_of(client), **fields})
     assert response.status_code == 302, response.text
     return int(response.headers["Location"].rsplit("/", 1)[1])
 
 
 def upload(client, study_id: int, url: str, files: dict):
-    token = token_of(client, f"/r/studies/{study_id}")
+    token = token_of(client, f"/researcher/studies/{study_id}")
     data = {"csrf_token": token, **{k: (io.BytesIO(Path(p).read_bytes()), Path(p).name) for k, p in files.items()}}
     return client.post(url, data=data, content_type="multipart/form-data")
 
@@ -62,9 +62,9 @@ def test_create_study_and_bad_settings_name_the_field(app, client):
     with app.app_context():
         study = db.session().get(Study, study_id)
         assert (study.seed, study.n_2afc_pairs, study.catch_trials, study.same_gender) == (4, 6, 1, True)
-    bad = client.post("/r/studies", data={"name": "other", "seed": "abc", "csrf_token": token_of(client)})
+    bad = client.post("/researcher/studies", data={"name": "other", "seed": "abc", "csrf_token": token_of(client)})
     assert bad.status_code == 400 and "seed: &#39;abc&#39; is not a whole number" in bad.text
-    again = client.post("/r/studies", data={"name": "pilot", "csrf_token": token_of(client)})
+    again = client.post("/researcher/studies", data={"name": "pilot", "csrf_token": token_of(client)})
     assert again.status_code == 400 and "exists" in again.text
 
 
@@ -73,7 +73,7 @@ def test_import_reports_every_bad_row_and_stores_nothing(app, client, tmp_path):
     bad = tmp_path / "people.csv"
     bad.write_text("code,gender,age,avatar_height,avatar_top\nP1,female,34,1.62,#ff0000\nP2,robot,30,,\n"
                    "P1,male,40,,\nP4,male,old,,\nP5,female,22,3.5,\n")
-    response = upload(client, study_id, f"/r/studies/{study_id}/participants", {"csv": bad})
+    response = upload(client, study_id, f"/researcher/studies/{study_id}/participants", {"csv": bad})
     assert response.status_code == 400
     for expected in ("line 3: gender &#39;robot&#39;", "line 4: code &#39;P1&#39; appears twice",
                      "line 5: age &#39;old&#39;", "line 6: avatar attribute height=3.5"):
@@ -86,7 +86,7 @@ def test_import_with_avatar_attributes_and_a_glb(app, client, tmp_path, shared_d
     good = tmp_path / "people.csv"
     glb = shared_data / "avatars" / "CesiumMan.glb"
     good.write_text(f"code,gender,age,platform_id,glb,avatar_height\nP1,female,34,PRO-1,,1.62\nP2,male,30,,{glb},\n")
-    assert upload(client, study_id, f"/r/studies/{study_id}/participants", {"csv": good}).status_code == 302
+    assert upload(client, study_id, f"/researcher/studies/{study_id}/participants", {"csv": good}).status_code == 302
     people = participants(app)
     assert people["P1"].avatar == {"height": 1.62, "build": 0.5, "gender": "female", "skin": "#d8a98a",
                                    "hair": "#3b2a20", "top": "#4a6fa5", "bottom": "#2e3440", "shoes": "#1e1e1e"}
@@ -97,9 +97,9 @@ def test_walk_upload_previews_real_recordings_and_refuses_unusable_ones(app, cli
     study_id = new_study(client)
     people = tmp_path / "people.csv"
     people.write_text("code,gender\nS07,male\nS16,male\nK1,male\nBAD,male\n")
-    upload(client, study_id, f"/r/studies/{study_id}/participants", {"csv": people})
+    upload(client, study_id, f"/researcher/studies/{study_id}/participants", {"csv": people})
     ids = {code: p.id for code, p in participants(app).items()}
-    walk = f"/r/studies/{study_id}/participants/{{}}/walk"
+    walk = f"/researcher/studies/{study_id}/participants/{{}}/walk"
     bvh = upload(client, study_id, walk.format(ids["S07"]), {"walk": shared_data / CMU / "07_01.bvh"})
     assert bvh.status_code == 200 and "Accepted: 2 gait cycles" in bvh.text and "T-pose" in bvh.text
     amc = upload(client, study_id, walk.format(ids["S16"]),
@@ -139,9 +139,9 @@ def test_exclusion_plan_and_background_stimuli_job(app, client):
             person.walk_path, person.walk_hash = f"/walks/{person.code}.bvh", f"hash-{person.code}"
         s.commit()
         d = next(p for p in study.participants if p.code == "D")
-    token = token_of(client, f"/r/studies/{study_id}")
-    client.post(f"/r/studies/{study_id}/participants/{d.id}/exclude", data={"reason": "too noisy", "csrf_token": token})
-    assert client.post(f"/r/studies/{study_id}/stimuli", data={"csrf_token": token}).status_code == 302
+    token = token_of(client, f"/researcher/studies/{study_id}")
+    client.post(f"/researcher/studies/{study_id}/participants/{d.id}/exclude", data={"reason": "too noisy", "csrf_token": token})
+    assert client.post(f"/researcher/studies/{study_id}/stimuli", data={"csrf_token": token}).status_code == 302
     with app.app_context():
         job_id = db.session().scalar(select(Job.id).where(Job.study_id == study_id))
     state = wait_for_job(client, job_id)
@@ -151,7 +151,7 @@ def test_exclusion_plan_and_background_stimuli_job(app, client):
         trials = s.scalars(select(Trial)).all()
         assert all(t.video_key and jobs.video_path(app, t.video_key).is_file() for t in trials)
         assert d.id not in {t.participant_id for t in trials} | {t.other_id for t in trials}
-    page = client.get(f"/r/studies/{study_id}")
+    page = client.get(f"/researcher/studies/{study_id}")
     assert "excluded (too noisy)" in page.text and 'data-status="done"' in page.text
 
 
@@ -196,8 +196,8 @@ def test_a_failing_render_reaches_the_job_message(tmp_path):
 
 def test_invitations_download_and_reissue(app, client):
     study_id, first = build_study(app, [("A", "female"), ("B", "female")], n_2afc_pairs=0)
-    token = token_of(client, f"/r/studies/{study_id}")
-    response = client.post(f"/r/studies/{study_id}/invitations.csv", data={"csrf_token": token})
+    token = token_of(client, f"/researcher/studies/{study_id}")
+    response = client.post(f"/researcher/studies/{study_id}/invitations.csv", data={"csrf_token": token})
     assert response.mimetype == "text/csv" and "attachment" in response.headers["Content-Disposition"]
     rows = list(csv.DictReader(io.StringIO(response.text)))
     assert [r["code"] for r in rows] == ["A", "B"] and all(len(r["url"].rsplit("/", 1)[1]) >= 32 for r in rows)
@@ -248,20 +248,20 @@ def test_progress_and_exports(app, client):
                                  headers={"X-CSRFToken": token})
         if code == "A":
             assert participant.post("/api/finish", headers={"X-CSRFToken": token}).status_code == 200
-    page = client.get(f"/r/studies/{study_id}")
+    page = client.get(f"/researcher/studies/{study_id}")
     assert "3 participants" in page.text and "2 started" in page.text and "1 finished" in page.text
-    tidy = client.get(f"/r/studies/{study_id}/responses.csv")
+    tidy = client.get(f"/researcher/studies/{study_id}/responses.csv")
     rows = list(csv.DictReader(io.StringIO(tidy.text)))
     with app.app_context():
         assert len(rows) == db.session().scalar(select(func.count()).select_from(Response)) == 8
     assert {r["recoded"] for r in rows if r["question"] == "Q2"} == {"6"}
     assert {r["label"] for r in rows if r["question"] == "Q2"} == {"-1"}
     for fmt in ("csv", "json", "graphml"):
-        response = client.get(f"/r/studies/{study_id}/gaitweb.{fmt}")
+        response = client.get(f"/researcher/studies/{study_id}/gaitweb.{fmt}")
         assert response.status_code == 200
         path = Path(app.instance_path) / f"web.{fmt}"
         path.write_bytes(response.data)
         web = GaitWeb.read(path)
         assert sorted(web.labelled_pairs()) == [("A", "B", -1), ("A", "C", -1), ("B", "A", -1), ("B", "C", -1)]
-    report = client.get(f"/r/studies/{study_id}/report.json").json
+    report = client.get(f"/researcher/studies/{study_id}/report.json").json
     assert report["progress"]["finished"] == 1 and report["labels"]["-1"] == 4

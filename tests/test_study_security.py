@@ -52,8 +52,8 @@ def sample_url(rule) -> str:
 def login(app, client) -> None:
     with app.app_context():
         operations.create_admin(db.session(), "alice", "correct horse battery")
-    token = csrf_of(client.get("/r/login").text)
-    assert client.post("/r/login", data={"username": "alice", "password": "correct horse battery",
+    token = csrf_of(client.get("/researcher/login").text)
+    assert client.post("/researcher/login", data={"username": "alice", "password": "correct horse battery",
                                          "csrf_token": token}).status_code == 302
 
 
@@ -93,8 +93,8 @@ def test_state_changes_only_through_post(app):
     gets = {rule.endpoint for rule in app.url_map.iter_rules() if "GET" in rule.methods}
     assert gets <= READ_ONLY_GET
     client = app.test_client()
-    for path in ("/api/answers", "/api/finish", "/p/withdraw", "/r/logout", "/r/studies/1/stimuli",
-                 "/r/studies/1/invitations.csv", "/r/studies/1/participants/1/withdraw"):
+    for path in ("/api/answers", "/api/finish", "/p/withdraw", "/researcher/logout", "/researcher/studies/1/stimuli",
+                 "/researcher/studies/1/invitations.csv", "/researcher/studies/1/participants/1/withdraw"):
         assert client.get(path).status_code == 405, path
 
 
@@ -135,22 +135,22 @@ def test_researcher_pages_need_login(app):
     for rule in app.url_map.iter_rules():
         if "GET" in rule.methods and rule.endpoint.startswith("researcher.") and rule.endpoint != "researcher.login":
             response = client.get(sample_url(rule))
-            assert response.status_code == 302 and "/r/login" in response.headers["Location"], rule.rule
+            assert response.status_code == 302 and "/researcher/login" in response.headers["Location"], rule.rule
     assert client.get("/api/jobs/1").status_code in (302, 401)
     login(app, client)
-    assert client.get("/r/").status_code == 200
+    assert client.get("/researcher/").status_code == 200
 
 
 def test_login_is_rate_limited(app):
     client = app.test_client()
     with app.app_context():
         operations.create_admin(db.session(), "bob", "a long good password")
-    token = csrf_of(client.get("/r/login").text)
+    token = csrf_of(client.get("/researcher/login").text)
     for _ in range(5):
-        assert client.post("/r/login", data={"username": "bob", "password": "guess", "csrf_token": token}).status_code == 401
-    blocked = client.post("/r/login", data={"username": "bob", "password": "a long good password", "csrf_token": token})
+        assert client.post("/researcher/login", data={"username": "bob", "password": "guess", "csrf_token": token}).status_code == 401
+    blocked = client.post("/researcher/login", data={"username": "bob", "password": "a long good password", "csrf_token": token})
     assert blocked.status_code == 429
-    other = client.post("/r/login", data={"username": "carol", "password": "guess", "csrf_token": token})
+    other = client.post("/researcher/login", data={"username": "carol", "password": "guess", "csrf_token": token})
     assert other.status_code == 401  # the limit is per address and username
 
 
@@ -180,7 +180,7 @@ def test_security_headers_and_no_store_on_participant_pages(app, links):
     assert page.headers["X-Content-Type-Options"] == "nosniff"
     assert page.headers["Referrer-Policy"] == "no-referrer"
     assert page.headers["Cache-Control"] == "private, no-store"
-    assert client.get("/r/login").headers["X-Content-Type-Options"] == "nosniff"
+    assert client.get("/researcher/login").headers["X-Content-Type-Options"] == "nosniff"
 
 
 @pytest.mark.parametrize("value", [0, 8, -1, 3.5, "4", True, None])
@@ -210,10 +210,10 @@ def test_upload_size_is_limited(tmp_path):
     login(app, client)
     with app.app_context():
         study = operations.create_study(db.session(), {"name": "s"})
-    token = csrf_of(client.get(f"/r/studies/{study.id}").text)
+    token = csrf_of(client.get(f"/researcher/studies/{study.id}").text)
     import io
 
-    big = client.post(f"/r/studies/{study.id}/participants", content_type="multipart/form-data",
+    big = client.post(f"/researcher/studies/{study.id}/participants", content_type="multipart/form-data",
                       data={"csrf_token": token, "csv": (io.BytesIO(b"code,gender\n" + b"x,female\n" * 500), "p.csv")})
     assert big.status_code == 413
     with app.app_context():
