@@ -139,6 +139,12 @@ def mean_descriptor(per_cycle: np.ndarray) -> np.ndarray:
     return out
 
 
+def mean_fit(fits: np.ndarray) -> np.ndarray:
+    """Mean (A, φ, c) of per-cycle fits (n, 3): arithmetic for A and c, circular for φ."""
+    fits = np.atleast_2d(fits)
+    return np.array([fits[:, 0].mean(), wrap_angle(circmean(fits[:, 1], high=np.pi, low=-np.pi)), fits[:, 2].mean()])
+
+
 def wrap_angle(angle: np.ndarray | float) -> np.ndarray:
     """Angles wrapped to (−π, π]."""
     wrapped = np.mod(np.asarray(angle, dtype=np.float64) + np.pi, 2 * np.pi) - np.pi

@@ -13,13 +13,14 @@ import click
 from motion.io import load
 
 from .descriptor import DESCRIPTOR_NAMES, describe_cycles, mean_descriptor
+from .descriptor_plots import plot_paper_figures
 from .evaluation import DEFAULT_SPLITS
 from .models import FeatureSettings, list_models, train
 from .robust import DEFAULT_CUTOFF_HZ, ROBUST_NAMES, robust_cycles
 
 
-def _file_features(path: Path, robust: bool, foot: str, cutoff_hz: float) -> dict:
-    """One file's descriptor (and robust features) as a JSON-ready object."""
+def _file_features(path: Path, robust: bool, foot: str, cutoff_hz: float, plots: Path | None) -> dict:
+    """One file's descriptor (and robust features) as a JSON-ready object; optionally its figures."""
     motion = load(path)
     per_cycle = describe_cycles(motion, foot=foot)
     entry = {"file": str(path), "cycles": int(len(per_cycle)), "foot": foot,
@@ -27,6 +28,8 @@ def _file_features(path: Path, robust: bool, foot: str, cutoff_hz: float) -> dic
     if robust:
         entry["robust"] = [float(v) for v in robust_cycles(motion, foot=foot, cutoff_hz=cutoff_hz).mean(axis=0)]
         entry["robust_names"] = list(ROBUST_NAMES)
+    if plots is not None:
+        entry["plots"] = [str(p) for p in plot_paper_figures(motion, plots, path.stem, foot=foot)]
     return entry
 
 
@@ -39,8 +42,10 @@ def _file_features(path: Path, robust: bool, foot: str, cutoff_hz: float) -> dic
               help="Reference foot: cycles run from its toe-off to its next toe-off (phase 0).")
 @click.option("--cutoff-hz", type=float, default=DEFAULT_CUTOFF_HZ, show_default=True,
               help="Low-pass cut-off of the robust features.")
+@click.option("--plots", type=click.Path(file_okay=False, path_type=Path),
+              help="Also write the paper's Figures 5 (hips) and 7 (forearms) per file into this folder.")
 def features_command(files: tuple[Path, ...], as_json: bool, as_csv: bool, robust: bool, foot: str,
-                     cutoff_hz: float) -> None:
+                     cutoff_hz: float, plots: Path | None) -> None:
     """The paper's 24-number gait descriptor of each motion FILE (mean over its gait cycles).
 
     Units: amplitudes, phases and offsets in radians (phase 0 at the reference foot's toe-off), hand
@@ -48,7 +53,7 @@ def features_command(files: tuple[Path, ...], as_json: bool, as_csv: bool, robus
     """
     if as_json and as_csv:
         raise click.UsageError("choose one of --json and --csv")
-    entries = [_file_features(path, robust, foot, cutoff_hz) for path in files]
+    entries = [_file_features(path, robust, foot, cutoff_hz, plots) for path in files]
     names = list(DESCRIPTOR_NAMES) + ([f"robust_{n}" for n in ROBUST_NAMES] if robust else [])
     if as_json:
         click.echo(json.dumps(entries, indent=2))

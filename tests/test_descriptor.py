@@ -2,12 +2,17 @@
 
 from __future__ import annotations
 
+import json
+from pathlib import Path
+
 import numpy as np
 import pytest
+from click.testing import CliRunner
 from scipy.spatial.transform import Rotation
 
 from analysis.descriptor import (
     DESCRIPTOR_NAMES,
+    PHASE_COLUMNS,
     DescriptorError,
     SimpleCycle,
     describe,
@@ -17,8 +22,13 @@ from analysis.descriptor import (
     sinusoid,
     wrap_angle,
 )
+from analysis.robust import ROBUST_NAMES
+from motion.io import load, save_bvh
 from motion.motion import Motion
+from motion.noise import kinect_capture
 from motion.skeleton import Skeleton
+from motion.walker import generate_walker
+from study.cli import gaitweb, main
 
 PERIOD_S = 1.1
 FPS = 120.0
@@ -168,3 +178,46 @@ def test_missing_joints_named():
     torso = Motion(walk.skeleton.subset(keep), FPS, positions=walk.world_positions()[:, keep], source="legs.bvh")
     with pytest.raises(Exception, match="legs.bvh.*left_elbow"):
         describe(torso, cycles=left_cycles(walk))
+
+
+def test_walker_and_its_kinect_capture_give_close_values():
+    """The same walk, rotational (procedural walker, 60 Hz) and as a noisy position-only Kinect v2 capture
+    (30 Hz, 2 cm jitter, other joint set): cycles are detected on each by the motion core."""
+    walk = generate_walker(3, duration_s=8.0)
+    sensor = kinect_capture(walk, seed=1)
+    assert walk.is_rotational and not sensor.is_rotational
+    d, s = describe(walk), describe(sensor)
+    amplitude_offset = [i for i, n in enumerate(DESCRIPTOR_NAMES) if n.endswith(("_amplitude", "_offset"))]
+    np.testing.assert_allclose(s[amplitude_offset], d[amplitude_offset], atol=0.06)
+    assert np.all(np.abs(wrap_angle(s[PHASE_COLUMNS] - d[PHASE_COLUMNS])) < 0.3)
+    np.testing.assert_allclose(s[16:20], d[16:20], atol=0.15)                    # root speed means, m/s
+    # …while 2 cm of jitter swamps the per-quarter root-speed standard deviations (why robust drops them)
+    assert np.all(s[20:24] > 1.5 * d[20:24])
+
+
+def test_features_cli_json_csv_and_figures(shared_data, tmp_path):
+    files = [shared_data / "mocap/cmu_mb_bvh_01-09/07_01.bvh",
+             shared_data / "kinect/ucalgary_btlabs/sub1/Run1/subject1_Seq_1_Gen_F_GeometricPositions_N.csv"]
+    runner = CliRunner()
+    result = runner.invoke(gaitweb, ["features", *map(str, files), "--json", "--robust", "--plots", str(tmp_path)])
+    assert result.exit_code == 0, result.output
+    entries = json.loads(result.output)
+    assert [Path(e["file"]).name for e in entries] == [f.name for f in files]
+    for e in entries:
+        assert len(e["descriptor"]) == 24 and e["cycles"] >= 1 and len(e["robust"]) == len(ROBUST_NAMES)
+        assert e["names"] == list(DESCRIPTOR_NAMES)
+        for png in e["plots"]:
+            assert Path(png).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and Path(png).stat().st_size > 10_000
+    np.testing.assert_allclose(entries[0]["descriptor"], describe(load(files[0])), rtol=1e-12)
+    table = runner.invoke(gaitweb, ["features", str(files[0]), "--csv"]).output.splitlines()
+    assert table[0].split(",")[:3] == ["file", "cycles", "left_hip_amplitude"] and len(table) == 2
+    assert len(table[1].split(",")) == 26
+
+
+def test_features_cli_error_is_one_line(tmp_path, capsys):
+    short = tmp_path / "short.bvh"
+    save_bvh(synthetic_walk(duration_s=0.8), short)
+    with pytest.raises(SystemExit) as exit_:
+        main(["features", str(short)])
+    err = capsys.readouterr().err
+    assert exit_.value.code == 2 and err.count("\n") == 1 and "short.bvh" in err and "gait cycle" in err
