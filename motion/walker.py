@@ -118,7 +118,7 @@ class WalkerParams:
         height 1.62 ± 0.07 m (female) / 1.76 ± 0.07 m (male); cadence 1.90 ± 0.10 / 1.80 ± 0.10 steps/s;
         stride 0.83 ± 0.04 × height, so speed = stride × cadence / 2 falls near 1.2–1.45 m/s; stance
         fraction 0.61 ± 0.015; knee swing flexion 60 ± 5°, stance flexion 17 ± 4°; ankle push-off
-        15 ± 4°; arm swing 30 ± 8°; pelvis rotation 4 ± 1.5°, obliquity 4 ± 1.5° (wider, more rotating
+        15 ± 4°; arm swing 28 ± 8° (female) / 32 ± 8° (male); pelvis rotation 4 ± 1.5°, obliquity 4 ± 1.5° (wider, more rotating
         pelvis for female presentation), trunk lean 4 ± 2°, lateral sway 2.5 ± 0.7 cm, asymmetry ±3 %.
         ``gender=None`` draws female or male with equal odds.
         """
@@ -496,6 +496,8 @@ def generate_walker(params_or_seed: WalkerParams | int, *, duration_s: float = 6
     ``WalkerParams.random(seed, gender)``). Rotational Motion in the walker frame; ``meta`` holds the
     parameters, the solved hip range and the generator's own foot contacts (``true_events``)."""
     from_seed = isinstance(params_or_seed, int | np.integer)
+    if gender is not None and not from_seed:
+        raise GaitwebError("generate_walker: gender applies to drawing parameters from a seed, not to WalkerParams")
     params = WalkerParams.random(int(params_or_seed), gender) if from_seed else params_or_seed
     if not isinstance(params, WalkerParams):
         raise GaitwebError(f"generate_walker takes WalkerParams or a seed, not {type(params_or_seed).__name__}")
