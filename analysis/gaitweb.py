@@ -77,6 +77,13 @@ def _scalar(value: object) -> object:
     return str(value)
 
 
+def _plain_column(values: pd.Series) -> pd.Series:
+    """A column as plain Python values with None for blanks (`_scalar`); numeric columns take a fast path."""
+    if pd.api.types.is_numeric_dtype(values.dtype) and not pd.api.types.is_bool_dtype(values.dtype):
+        return values.astype(object).where(values.notna(), None)
+    return values.astype(object).map(_scalar)
+
+
 def _infer_column(values: pd.Series) -> pd.Series:
     """Text column of an extra field → int or float values when every present value parses as such."""
     values = values.map(lambda v: None if _blank(v) else v)
@@ -117,7 +124,7 @@ class GaitWeb:
         ``where`` names each row's origin for error messages ("file.csv:12"); ``source`` names the
         whole input; answers without a study get ``default_study``.
         """
-        table = answers.reset_index(drop=True).astype(object)
+        table = answers.reset_index(drop=True)
         where = list(where) if where is not None else [f"{source}: row {i + 1}" for i in range(len(table))]
         missing = [column for column in REQUIRED_COLUMNS if column not in table.columns]
         if missing:
@@ -125,7 +132,7 @@ class GaitWeb:
                                  f"(required: {', '.join(REQUIRED_COLUMNS)})")
         if table.empty:
             raise ResponsesError(f"{source}: no answers")
-        table = table.map(_scalar)
+        table = table.apply(_plain_column)
         for column in ("participant", "reference", "study"):
             if column in table:
                 table[column] = table[column].map(lambda v: None if _blank(v) else str(v))
@@ -485,8 +492,8 @@ def _add_edges(graph: nx.MultiDiGraph, table: pd.DataFrame, extras: Sequence[str
         question = record["question"]
         attributes[question.lower()] = int(record["recoded"])
         for field in fields:
-            value = _scalar(record[field])
-            if value is not None:
+            value = record[field]
+            if not _blank(value):
                 attributes[names[field, question]] = value
     for attributes in edges.values():
         if "q2" in attributes and (lab := DEFAULT_RULE.label(attributes["q2"])) is not None:
