@@ -23,7 +23,8 @@ The model (every symbol is a field of `ParticipantModel`):
 5. **Two questions.** Q2 ("depicts your gait") uses η; Q1 ("better depiction of yourself") uses
    ``q1_weight`` · η + N(0, ``q1_noise``) (appearance and taste blur it), on the same screen.
 6. **Response time.** log t ~ N(log ``rt_median_s`` − ``rt_speedup`` · |L|, ``rt_sd_log``): clear
-   differences are answered faster.
+   differences are answered faster. ``answered_at`` follows from one session per participant, each
+   pair's videos (``video_s``) before its Q1 answer, then Q2.
 
 The answers come out as the study stores them (raw screen value + own_side, in the tidy responses CSV
 of docs/responses-csv.md); the hidden quantities are kept apart in ``SimulatedStudy.truth``.
@@ -79,6 +80,7 @@ class ParticipantModel:
     rt_median_s: float = 4.0
     rt_sd_log: float = 0.35
     rt_speedup: float = 0.15
+    video_s: float = 12.0
     weights: Mapping[str, float] = field(default_factory=dict)
 
     def __post_init__(self) -> None:
@@ -194,6 +196,19 @@ def _ordered_logit_draw(latent: np.ndarray, cutpoints: np.ndarray, uniform: np.n
     return 1 + (uniform[:, None] > cdf).sum(axis=1)
 
 
+STUDY_START = pd.Timestamp("2017-03-01T09:00:00Z")
+
+
+def _answer_times(answers: pd.DataFrame, model: ParticipantModel) -> pd.Series:
+    """ISO timestamps as the study stores them: one session per participant, 20 min apart, each pair's
+    videos (``video_s``) followed by its answers, in trial and question order."""
+    step = pd.to_timedelta(answers["response_time_s"], unit="s") + pd.to_timedelta(
+        np.where(answers["question"] == "Q1", model.video_s, 0.0), unit="s")
+    session = pd.to_timedelta(answers["participant"].rank(method="dense").to_numpy() * 20, unit="min")
+    stamps = STUDY_START + session + step.groupby(answers["participant"]).cumsum()
+    return stamps.dt.strftime("%Y-%m-%dT%H:%M:%S.%f") + "+00:00"
+
+
 def simulate_study(n_participants: int = 25, gaits_per_gender: int = 5, seed: int = 0, *,
                    model: ParticipantModel | None = None, gaits: SimulatedGaits | None = None,
                    source: str = "walker", study: str = "simulated", motion_names: bool = True) -> SimulatedStudy:
@@ -247,6 +262,7 @@ def simulate_study(n_participants: int = 25, gaits_per_gender: int = 5, seed: in
             "_latent": eta, "_lapsed": lapsed}))
     answers = pd.concat(frames, ignore_index=True).sort_values(["participant", "trial", "question"], kind="stable")
     answers["trial"] = answers.groupby("participant")["trial"].rank(method="dense").astype(int)
+    answers["answered_at"] = _answer_times(answers, model)
     if motion_names:
         answers["motion"] = answers["participant"] + ".bvh"
         answers["reference_motion"] = answers["reference"] + ".bvh"

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import numpy as np
+import pandas as pd
 import pytest
 
 from analysis.gaitweb import REQUIRED_COLUMNS, GaitWeb
@@ -29,6 +30,9 @@ def test_answers_are_stored_like_the_study_stores_them(tmp_path):
     sides = answers.pivot_table(index=["participant", "reference"], columns="question", values="own_side",
                                 aggfunc="first")
     assert (sides["Q1"] == sides["Q2"]).all()
+    stamps = pd.to_datetime(answers["answered_at"])
+    assert stamps.dt.tz is not None
+    assert stamps.groupby(answers["participant"]).apply(lambda t: t.is_monotonic_increasing).all()
     path = study.to_csv(tmp_path / "sim.csv")
     web = GaitWeb.from_responses_csv(path)
     assert web.graph.number_of_edges() == 125 and len(web) == 25
