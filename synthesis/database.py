@@ -1,15 +1,16 @@
 """The gait database: clean rotational walks cut into phase-normalized cycles once, cached on disk.
 
-Every walk becomes one entry: its 24-number descriptor (of the walk as recorded) and its mean gait cycle
-(the phase-aligned average of its left-foot toe-off → toe-off cycles) on the database's reference
-skeleton topology (the walker's CMU-style joints; other skeletons are retargeted onto it by the
-renderer's rest-pose-aligned retargeting). Root paths are stored in leg lengths, so gaits of tall and
+Every walk becomes one entry: its mean gait cycle (the phase-aligned average of its left-foot toe-off →
+toe-off cycles) on the database's reference skeleton topology (the walker's CMU-style joints; other
+skeletons are retargeted onto it by the renderer's rest-pose-aligned retargeting) and two 24-number
+descriptors: of the walk as delivered (on the reference topology; what selection and the classifier use,
+since that is what a blend can reproduce) and as recorded. Root paths are stored in leg lengths, so gaits of tall and
 short people blend, and are scaled back by the output skeleton's legs.
 
 Cache layout (``<folder>/.gaitweb-cache/``): ``index.json`` (format version, reference skeleton, per
-source file its sha256, size, mtime and entry, skipped files with the reason) and ``entries/<sha256>.npz``
-(one per walk), plus the packed arrays ``descriptors.npy``, ``durations.npy``, ``rotations.npy``,
-``roots.npy`` read with memory mapping, so a query touches only the rows it blends. A file is re-read
+source file its sha256, size, mtime and entry, skipped files with the reason) and
+``entries-v<version>/<sha256>.npz`` (one per walk), plus the packed arrays ``descriptors.npy``,
+``recorded.npy``, ``durations.npy``, ``rotations.npy``, ``roots.npy`` read with memory mapping, so a query touches only the rows it blends. A file is re-read
 only when its size or mtime changed and its content hash differs; the packed arrays are rebuilt when the
 set of entries changes.
 """
@@ -37,9 +38,10 @@ from .blend import average_quaternions
 from .cycle import N_SAMPLES, PhaseCycle, extract_cycle
 
 CACHE_DIR = ".gaitweb-cache"
-CACHE_VERSION = 1
+CACHE_VERSION = 2
+ENTRIES = f"entries-v{CACHE_VERSION}"
 MOTION_SUFFIXES = (".bvh",)
-PACKED = ("descriptors", "durations", "rotations", "roots")
+PACKED = ("descriptors", "recorded", "durations", "rotations", "roots")
 
 
 def reference_skeleton() -> Skeleton:
@@ -93,25 +95,30 @@ class Entry:
     root: np.ndarray
     duration_s: float
     n_cycles: int
+    recorded: np.ndarray
 
 
 def make_entry(motion: Motion, reference: Skeleton, n_samples: int = N_SAMPLES) -> Entry:
-    """Descriptor and mean normalized cycle of one clean rotational walk."""
+    """Descriptor and mean normalized cycle of one clean rotational walk. ``descriptor`` describes the walk as
+    the database delivers it (on the reference topology, after retargeting where the skeleton differs);
+    ``recorded`` describes it as recorded (the same numbers when no retargeting was needed)."""
     if not motion.is_rotational:
         raise GaitwebError(f"{motion.source or 'motion'}: database walks must be rotational (mocap or generated), "
                            "not sensor positions")
     walk = motion.in_walker_frame()
     bounds = walk_cycles(walk)
-    descriptor = describe(walk, cycles=[SimpleCycle("left", a, b) for a, b in bounds])
+    cycles_found = [SimpleCycle("left", a, b) for a, b in bounds]
+    recorded = describe(walk, cycles=cycles_found)
     if same_topology(walk.skeleton, reference):
-        walk = walk.copy(local_translations=None)
+        walk, descriptor = walk.copy(local_translations=None), recorded
     else:
         walk = retarget(walk, reference)
+        descriptor = describe(walk, cycles=cycles_found)
     cycles = [extract_cycle(walk, a, b, n_samples) for a, b in bounds]
     equal = np.full(len(cycles), 1.0 / len(cycles))
     rotations = average_quaternions(np.stack([c.rotations for c in cycles]), equal)
     root = np.einsum("n,nsk->sk", equal, np.stack([c.root for c in cycles])) / walk.skeleton.leg_length()
-    return Entry(descriptor, rotations, root, float(np.mean([c.duration_s for c in cycles])), len(cycles))
+    return Entry(descriptor, rotations, root, float(np.mean([c.duration_s for c in cycles])), len(cycles), recorded)
 
 
 def file_sha256(path: Path) -> str:
@@ -134,12 +141,14 @@ def _skeleton_from_json(data: dict) -> Skeleton:
 
 @dataclass(eq=False)
 class GaitDatabase:
-    """Walks as arrays: ``descriptors`` (N, 24), ``durations`` (N,) s, ``rotations`` (N, S+1, J, 4) and
+    """Walks as arrays: ``descriptors`` (N, 24) of the walks as delivered, ``recorded`` (N, 24) as recorded
+    (they differ where retargeting onto the reference topology changed a walk), ``durations`` (N,) s, ``rotations`` (N, S+1, J, 4) and
     ``roots`` (N, S+1, 3) in leg lengths, on ``skeleton``'s topology; ``info[i]`` describes walk i
     (``id``, ``source``, ``n_cycles`` …). ``skipped`` lists files that are not usable walks, with why."""
 
     skeleton: Skeleton
     descriptors: np.ndarray
+    recorded: np.ndarray
     durations: np.ndarray
     rotations: np.ndarray
     roots: np.ndarray
@@ -149,7 +158,8 @@ class GaitDatabase:
 
     def __post_init__(self) -> None:
         n = len(self.info)
-        if not (len(self.descriptors) == len(self.durations) == len(self.rotations) == len(self.roots) == n):
+        if not (len(self.descriptors) == len(self.recorded) == len(self.durations) == len(self.rotations)
+                == len(self.roots) == n):
             raise GaitwebError("gait database arrays disagree in length")
         self.scale = descriptor_scale(self.descriptors)
 
@@ -177,7 +187,8 @@ class GaitDatabase:
         idx = np.flatnonzero(keep) if keep.dtype == bool else keep.astype(int)
         if len(idx) == 0:
             raise GaitwebError("a gait database subset needs at least one walk")
-        return GaitDatabase(self.skeleton, self.descriptors[idx], self.durations[idx], self.rotations[idx],
+        return GaitDatabase(self.skeleton, self.descriptors[idx], self.recorded[idx], self.durations[idx],
+                            self.rotations[idx],
                             self.roots[idx], [self.info[i] for i in idx], dict(self.skipped), self.folder)
 
     # ------------------------------------------------------------ building
@@ -187,7 +198,7 @@ class GaitDatabase:
         if not entries:
             raise GaitwebError("a gait database needs at least one usable walk")
         return cls(skeleton or reference_skeleton(), np.stack([e.descriptor for e in entries]),
-                   np.array([e.duration_s for e in entries]),
+                   np.stack([e.recorded for e in entries]), np.array([e.duration_s for e in entries]),
                    np.stack([e.rotations for e in entries]).astype(np.float32),
                    np.stack([e.root for e in entries]).astype(np.float32), info, **fields)
 
@@ -215,11 +226,12 @@ class GaitDatabase:
         cache = Path(cache) if cache is not None else default_cache(root)
         index = _read_index(cache)
         reference = reference_skeleton()
-        if index.get("skeleton") and not same_topology(_skeleton_from_json(index["skeleton"]), reference):
+        if index.get("version") != CACHE_VERSION or (index.get("skeleton") and not same_topology(
+                _skeleton_from_json(index["skeleton"]), reference)):
             index = {}
         known = index.get("files", {})
         files, skipped, entries, info = {}, {}, [], []
-        (cache / "entries").mkdir(parents=True, exist_ok=True)
+        (cache / ENTRIES).mkdir(parents=True, exist_ok=True)
         for path in sorted(p for p in root.rglob("*") if p.suffix.lower() in MOTION_SUFFIXES
                            and CACHE_DIR not in p.relative_to(root).parts and p.is_file()):
             rel = path.relative_to(root).as_posix()
@@ -228,7 +240,7 @@ class GaitDatabase:
             same = old.get("size") == stat.st_size and old.get("mtime_ns") == stat.st_mtime_ns
             sha = old["sha256"] if same else file_sha256(path)
             record = {"sha256": sha, "size": stat.st_size, "mtime_ns": stat.st_mtime_ns}
-            stored = cache / "entries" / f"{sha}.npz"
+            stored = cache / ENTRIES / f"{sha}.npz"
             if old.get("sha256") == sha and "skipped" in old:
                 skipped[rel] = old["skipped"]
                 files[rel] = record | {"skipped": old["skipped"]}
@@ -281,8 +293,8 @@ class GaitDatabase:
         if index.get("version") != CACHE_VERSION or "info" not in index:
             raise GaitwebError(f"{cache}: not a gaitweb database cache (version {CACHE_VERSION})")
         arrays = {name: np.load(cache / f"{name}.npy", mmap_mode="r") for name in PACKED}
-        arrays["descriptors"] = np.array(arrays["descriptors"])
-        arrays["durations"] = np.array(arrays["durations"])
+        for name in ("descriptors", "recorded", "durations"):
+            arrays[name] = np.array(arrays[name])
         return cls(_skeleton_from_json(index["skeleton"]), info=index["info"], **arrays, **fields)
 
 
@@ -301,7 +313,7 @@ def _write_index(cache: Path, index: dict) -> None:
 
 def _save_entry(path: Path, entry: Entry) -> None:
     tmp = path.with_suffix(".tmp.npz")
-    np.savez(tmp, descriptor=entry.descriptor, rotations=entry.rotations.astype(np.float32),
+    np.savez(tmp, descriptor=entry.descriptor, recorded=entry.recorded, rotations=entry.rotations.astype(np.float32),
              root=entry.root.astype(np.float32), duration_s=entry.duration_s, n_cycles=entry.n_cycles)
     os.replace(tmp, path)
 
@@ -309,4 +321,4 @@ def _save_entry(path: Path, entry: Entry) -> None:
 def _load_entry(path: Path) -> Entry:
     with np.load(path) as data:
         return Entry(data["descriptor"], data["rotations"], data["root"], float(data["duration_s"]),
-                     int(data["n_cycles"]))
+                     int(data["n_cycles"]), data["recorded"])

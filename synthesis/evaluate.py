@@ -34,7 +34,7 @@ from motion.io import load
 from motion.noise import kinect_capture
 from motion.walker import WalkerParams, generate_walker
 
-from .database import GaitDatabase, descriptor_distances, make_entry, reference_skeleton
+from .database import GaitDatabase, descriptor_distances, descriptor_scale, make_entry, reference_skeleton
 from .feet import foot_skate
 from .pipeline import output_descriptor, synthesize
 
@@ -85,10 +85,18 @@ class Case:
     median_to_clean: float
     foot_skate_cm: float
     latency_ms: float
+    output_to_recorded: float
+    median_to_recorded: float
 
     @property
     def success(self) -> bool:
+        """Nearer the subject's clean gait (as the database delivers gaits) than the median database gait."""
         return self.output_to_clean < self.median_to_clean
+
+    @property
+    def success_recorded(self) -> bool:
+        """The same against the descriptors of the walks as recorded (before any retargeting)."""
+        return self.output_to_recorded < self.median_to_recorded
 
 
 def noisy_capture(motion: Motion, seed: int) -> Motion:
@@ -118,45 +126,73 @@ def leave_one_subject_out(walks: Sequence[tuple[str, Motion]], *, distance_fn: C
         database = full.subset(mask)
         model = train_pair_model(database.descriptors, distance[np.ix_(mask, mask)],
                                  [s for s, m in zip(subjects, mask, strict=True) if m], seed=seed)
-        clean = full.descriptors[query_index]
+        clean, recorded = full.descriptors[query_index], full.recorded[query_index]
         noisy = capture(walks[query_index][1], seed + k)
         motion, report = synthesize(noisy, database, model, n_cycles=n_cycles, quality=False, **synthesis_options)
         x_out = output_descriptor(motion)
         d_db = database.distances(clean)
-        scale = database.scale
+        recorded_scale = descriptor_scale(database.recorded)
+        d_recorded = descriptor_distances(recorded, database.recorded, recorded_scale)
         cases.append(Case(subject, str(walks[query_index][1].source), report["mode"], report["database"]["similar"],
-                          float(descriptor_distances(clean, x_out[None], scale)[0]),
-                          float(descriptor_distances(clean, np.asarray(report["query"]["descriptor"])[None], scale)[0]),
+                          float(descriptor_distances(clean, x_out[None], database.scale)[0]),
+                          float(descriptor_distances(clean, np.asarray(report["query"]["descriptor"])[None],
+                                                     database.scale)[0]),
                           float(d_db.min()), float(np.median(d_db)), 100 * foot_skate(motion)["max_m"],
-                          1000 * report["timings_s"]["total"]))
+                          1000 * report["timings_s"]["total"],
+                          float(descriptor_distances(recorded, x_out[None], recorded_scale)[0]),
+                          float(np.median(d_recorded))))
     return cases
 
 
 def summary(cases: Sequence[Case]) -> dict:
-    """Success count and share, and the median distances."""
+    """Success counts and shares (as delivered, as recorded), and the median distances."""
     if not cases:
         return {"cases": 0}
     wins = sum(c.success for c in cases)
+    wins_recorded = sum(c.success_recorded for c in cases)
     return {"cases": len(cases), "successes": wins, "share": wins / len(cases),
+            "successes_recorded": wins_recorded, "share_recorded": wins_recorded / len(cases),
             "median_output_to_clean": float(np.median([c.output_to_clean for c in cases])),
             "median_median_to_clean": float(np.median([c.median_to_clean for c in cases])),
             "median_nearest_to_clean": float(np.median([c.nearest_to_clean for c in cases])),
-            "max_foot_skate_cm": float(max(c.foot_skate_cm for c in cases))}
+            "max_foot_skate_cm": float(max(c.foot_skate_cm for c in cases)),
+            "median_latency_ms": float(np.median([c.latency_ms for c in cases]))}
 
 
 def format_table(cases: Sequence[Case], title: str) -> str:
-    """A plain-text table of the cases and the summary line."""
-    lines = [title, f"{'subject':<28}{'mode':<18}{'sim':>4}{'out':>7}{'query':>7}{'nearest':>8}{'median':>8}"
-                    f"{'skate cm':>9}{'ms':>7}  ok"]
+    """A plain-text table of the cases and the summary lines."""
+    lines = [title, f"{'subject':<26}{'mode':<17}{'sim':>4}{'out':>7}{'query':>7}{'nearest':>8}{'median':>8}"
+                    f"{'ok':>4}{'out/rec':>9}{'med/rec':>9}{'ok':>4}{'skate cm':>9}{'ms':>6}"]
     for c in cases:
-        lines.append(f"{c.subject[:27]:<28}{c.mode:<18}{c.n_similar:>4}{c.output_to_clean:>7.2f}{c.query_to_clean:>7.2f}"
-                     f"{c.nearest_to_clean:>8.2f}{c.median_to_clean:>8.2f}{c.foot_skate_cm:>9.2f}{c.latency_ms:>7.0f}"
-                     f"  {'yes' if c.success else 'no'}")
+        lines.append(f"{c.subject[:25]:<26}{c.mode:<17}{c.n_similar:>4}{c.output_to_clean:>7.2f}{c.query_to_clean:>7.2f}"
+                     f"{c.nearest_to_clean:>8.2f}{c.median_to_clean:>8.2f}{'yes' if c.success else 'no':>4}"
+                     f"{c.output_to_recorded:>9.2f}{c.median_to_recorded:>9.2f}{'yes' if c.success_recorded else 'no':>4}"
+                     f"{c.foot_skate_cm:>9.2f}{c.latency_ms:>6.0f}")
     s = summary(cases)
     if s["cases"]:
         lines.append(f"nearer the clean gait than the median database gait: {s['successes']}/{s['cases']} "
-                     f"({100 * s['share']:.0f} %)")
+                     f"({100 * s['share']:.0f} %) as delivered, {s['successes_recorded']}/{s['cases']} "
+                     f"({100 * s['share_recorded']:.0f} %) against the walks as recorded")
     return "\n".join(lines)
+
+
+def main() -> None:
+    """Print the leave-one-subject-out tables: walker population, then the real walks (if staged)."""
+    import argparse
+
+    parser = argparse.ArgumentParser(description="leave-one-subject-out evaluation of synthesis")
+    parser.add_argument("--walkers", type=int, default=30, help="walker population size")
+    parser.add_argument("--data", type=Path, default=Path(__file__).resolve().parents[2] / "shared" / "data")
+    args = parser.parse_args()
+    walks, distance_fn = walker_walks(args.walkers, seed=1)
+    print(format_table(leave_one_subject_out(walks, distance_fn=distance_fn), f"walker population ({args.walkers})"))
+    if args.data.is_dir():
+        real, skipped = real_walks(args.data)
+        print()
+        print(format_table(leave_one_subject_out(real), f"real walks ({len(real)} walks, "
+                                                         f"{len({s for s, _ in real})} subjects)"))
+        for path, why in skipped.items():
+            print(f"  skipped {path}: {why}")
 
 
 # ------------------------------------------------------------------ data sets
@@ -210,3 +246,7 @@ def real_walks(data_dir: str | Path) -> tuple[list[tuple[str, Motion]], dict[str
 
 def as_rows(cases: Sequence[Case]) -> list[dict]:
     return [asdict(c) | {"success": c.success} for c in cases]
+
+
+if __name__ == "__main__":
+    main()
