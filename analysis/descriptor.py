@@ -5,7 +5,8 @@ toe-off — the descriptor holds:
 
 * sinusoid fits ``y(t) = A sin(2π t / T + φ) + c`` of four segment angles, with the period T fixed to the
   cycle's duration and t = 0 at the cycle's starting toe-off: the left and right hip angle (thigh,
-  hip → knee) and the left and right forearm angle (elbow → wrist); 4 × (A, φ, c) = 12 numbers. A and c
+  hip → knee) and the left and right forearm angle (elbow → wrist; elbow → hand on skeletons without
+  wrist joints, such as CMU BVH and the walker, whose "Hand" sits at the wrist); 4 × (A, φ, c) = 12 numbers. A and c
   are radians, φ is radians in (−π, π]; the fit is canonical (A ≥ 0), so equal gaits give equal numbers.
 * per quarter of the cycle (time quarters [0, T/4), …), the maximum distance between the hands in metres
   (the wrists where a sensor has no hand joints): 4 numbers;
@@ -211,7 +212,7 @@ def _lerp(series: np.ndarray, at: np.ndarray) -> np.ndarray:
 
 def _cycle_forward(displacement: np.ndarray, hip_line: np.ndarray) -> np.ndarray:
     """Unit horizontal forward direction per cycle from the root's displacement over the cycle; the
-    facing direction (left-to-right hip line × up) where the root moved less than ``_MIN_DISPLACEMENT_M``."""
+    facing direction ((left hip − right hip) × up) where the root moved less than ``_MIN_DISPLACEMENT_M``."""
     move = displacement * np.array([1.0, 0.0, 1.0])
     facing = np.cross(hip_line, _UP) * np.array([1.0, 0.0, 1.0])
     use_move = np.linalg.norm(move, axis=1) >= _MIN_DISPLACEMENT_M

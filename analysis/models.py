@@ -51,7 +51,7 @@ class FeatureSettings:
     """How gaits become feature vectors and how the pair classifier is built (recorded in the card)."""
 
     robust: bool = False
-    foot: str = "left"
+    foot: str = "left"                 # reference foot of the paper's descriptor (robust uses both feet)
     cutoff_hz: float = DEFAULT_CUTOFF_HZ
     n_components: int = 6
     pair_mode: str = "concat"
@@ -69,7 +69,7 @@ class FeatureSettings:
     def features(self, motion: Motion) -> np.ndarray:
         """The feature vector of one walk under these settings."""
         if self.robust:
-            return robust_features(motion, foot=self.foot, cutoff_hz=self.cutoff_hz)
+            return robust_features(motion, cutoff_hz=self.cutoff_hz)
         return describe(motion, foot=self.foot)
 
     def classifier(self, random_state: int = 0) -> PairClassifier:

@@ -1,9 +1,12 @@
 """A robust variant of the gait descriptor for noisy sensor captures, beside the paper's exact form.
 
-Measured on the real Kinect walks (see ``tests/test_real_identity.py``): the per-quarter root-speed
-standard deviations carry almost no identity (between/within-subject variance ratio near 1, because 2 cm
-of joint jitter dominates them), and raw phases against a toe-off are poorly repeatable (the toe-off is
-found to within a frame, 3 % of a cycle at 30 Hz). So the robust features
+Measured on the real walks (``tests/test_real_identity.py``; F = between/within-subject variance ratio
+of one-way ANOVA, ~1 = no identity): on the UCalgary Kinect v2 walks the per-quarter root-speed standard
+deviations have F = 1.3–3.6 against 7.5–22 for the speed means, and a procedural walk re-captured with
+2 cm of Kinect jitter shows them inflated 2–3× (``tests/test_descriptor.py``); raw phases against the
+toe-off (found to within a frame, 3 % of a cycle at 30 Hz) reach F = 1.1–3.2 where amplitudes and
+offsets reach 14–26, while the right hip's phase relative to the left hip's reaches F = 25.
+So the robust features
 
 * low-pass the joint positions first (zero-phase Butterworth, ``cutoff_hz``), then describe each cycle;
 * express every phase relative to the left hip's phase, as (A cos Δφ, A sin Δφ) — smooth in the phase

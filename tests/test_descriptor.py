@@ -22,7 +22,7 @@ from analysis.descriptor import (
     sinusoid,
     wrap_angle,
 )
-from analysis.robust import ROBUST_NAMES
+from analysis.robust import ROBUST_NAMES, RepeatabilityWeighting, robust_cycles, robust_features
 from motion.io import load, save_bvh
 from motion.motion import Motion
 from motion.noise import kinect_capture
@@ -221,3 +221,27 @@ def test_features_cli_error_is_one_line(tmp_path, capsys):
         main(["features", str(short)])
     err = capsys.readouterr().err
     assert exit_.value.code == 2 and err.count("\n") == 1 and "short.bvh" in err and "gait cycle" in err
+
+
+def test_repeatability_weighting_zeroes_features_without_identity():
+    rng = np.random.default_rng(0)
+    subjects = np.repeat(np.arange(10), 3)
+    identity = rng.normal(size=10)[subjects] + rng.normal(0, 0.1, 30)        # repeatable per person
+    noise = rng.normal(size=30)                                                # no identity at all
+    weighting = RepeatabilityWeighting().fit(np.column_stack([identity, noise]), subjects)
+    assert weighting.f_ratio_[0] > 50 and weighting.weights_[1] < 0.2 * weighting.weights_[0]
+    assert weighting.transform(np.zeros((1, 2))).shape == (1, 2)
+
+
+def test_robust_features_are_size_free_and_count_both_feet():
+    walk = synthetic_walk()
+    left = left_cycles(walk)
+    right = [SimpleCycle("right", c.start_frame + PERIOD_S / 2 * FPS, c.end_frame + PERIOD_S / 2 * FPS)
+             for c in left if c.end_frame + PERIOD_S / 2 * FPS <= walk.n_frames - 1]
+    per_cycle = robust_cycles(walk, cycles=left + right, cutoff_hz=0)
+    assert per_cycle.shape == (len(left) + len(right), len(ROBUST_NAMES))
+    # a right-foot cycle, its quarters rolled back by half a cycle, matches the left-foot cycles
+    np.testing.assert_allclose(per_cycle[len(left):].mean(axis=0), per_cycle[:len(left)].mean(axis=0), atol=2e-3)
+    big = walk.copy(skeleton=walk.skeleton.scaled(1.3), root_positions=walk.root_positions * 1.3)
+    np.testing.assert_allclose(robust_features(big, cycles=left, cutoff_hz=0)[-8:-4],
+                               robust_features(walk, cycles=left, cutoff_hz=0)[-8:-4], rtol=1e-9)

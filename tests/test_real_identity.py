@@ -17,6 +17,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 from scipy.stats import binom, mannwhitneyu
+from sklearn.feature_selection import f_classif
 
 from analysis.descriptor import PHASE_COLUMNS, DescriptorError, describe_cycles, mean_descriptor
 from analysis.evaluation import feature_distances, rank1_chance, rank1_identification
@@ -101,6 +102,14 @@ def _print_table(results: dict[str, dict]) -> None:
         print(f"{dataset:22}{len(r['subjects']):>6}{len(set(r['subjects'])):>7}{r['chance']:>8.3f}"
               f"{_needed(n, r['chance']) / n:>8.3f}{r['paper_hits'].mean():>8.3f}{r['robust_hits'].mean():>8.3f}"
               f"{r['weighted_hits'].mean():>9.3f}   skipped: {', '.join(r['skipped']) or '-'}")
+    print("between/within-subject variance ratio F (one-way ANOVA; ~1 = no identity), median per group")
+    for dataset, r in results.items():
+        f_paper, _ = f_classif(r["paper"], r["subjects"])
+        f_robust, _ = f_classif(r["robust"], r["subjects"])
+        groups = {"speed std": f_paper[20:24], "speed mean": f_paper[16:20], "raw phases": f_paper[PHASE_COLUMNS],
+                  "amplitudes+offsets": np.delete(f_paper[:12], PHASE_COLUMNS),
+                  "relative phases (robust)": f_robust[[2, 3, 5, 6, 8, 9]]}
+        print(f"  {dataset:22}" + "  ".join(f"{k} {np.median(v):.1f}" for k, v in groups.items()))
 
 
 @pytest.mark.parametrize("dataset", ["Andersson Kinect v1", "UCalgary Kinect v2", "CMU mocap"])
