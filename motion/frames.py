@@ -74,12 +74,11 @@ def body_up(motion: Motion) -> np.ndarray:
         return np.array([0.0, 1.0, 0.0])
     pos = motion.world_positions()
     v = pos[:, sk.canonical[top]] - pos[:, sk.canonical["pelvis"]]
-    v = v[np.isfinite(v).all(axis=1)]
-    if len(v) == 0:
-        return np.array([0.0, 1.0, 0.0])
-    v = v / np.maximum(np.linalg.norm(v, axis=1, keepdims=True), 1e-9)
-    up = np.median(v, axis=0)
-    return up / np.linalg.norm(up)
+    length = np.linalg.norm(v, axis=1)
+    v = v[np.isfinite(length) & (length > 1e-6)] / length[np.isfinite(length) & (length > 1e-6), None]
+    up = np.median(v, axis=0) if len(v) else np.zeros(3)
+    norm = np.linalg.norm(up)
+    return up / norm if norm > 1e-6 else np.array([0.0, 1.0, 0.0])
 
 
 def estimate_floor(motion: Motion, up_hint: np.ndarray | None = None) -> Floor:
@@ -162,6 +161,12 @@ def body_facing(motion: Motion, up: np.ndarray) -> np.ndarray:
         return np.where(norm > 1e-6, facing / norm, np.nan)
 
 
+def _finite_median(values: np.ndarray) -> float:
+    """Median of the finite values (0 when there are none)."""
+    finite = values[np.isfinite(values)]
+    return float(np.median(finite)) if len(finite) else 0.0
+
+
 def walking_progress(motion: Motion, up: np.ndarray) -> Progress:
     """Per-frame horizontal walking velocity (see the module notes for the three sources)."""
     sk = motion.skeleton
@@ -183,9 +188,8 @@ def walking_progress(motion: Motion, up: np.ndarray) -> Progress:
     rel_velocity[1:-1] = (rel[2:] - rel[:-2]) / (2 * dt)
     rel_velocity[~same] = np.nan
     rel_velocity = _nan_smooth(rel_velocity, stride)
-    pelvis_speed = float(np.nanmedian(np.linalg.norm(pelvis_velocity, axis=1)))
-    rel_speeds = np.linalg.norm(rel_velocity, axis=1)
-    relative_speed = float(np.nanmedian(rel_speeds)) if np.isfinite(rel_speeds).any() else 0.0
+    pelvis_speed = _finite_median(np.linalg.norm(pelvis_velocity, axis=1))
+    relative_speed = _finite_median(np.linalg.norm(rel_velocity, axis=1))
     follows = relative_speed > WALKING_SPEED and pelvis_speed < FOLLOWING_RATIO * relative_speed
     velocity = rel_velocity if follows else pelvis_velocity
     return Progress(
@@ -262,7 +266,8 @@ def to_walker_frame(motion: Motion, floor: Floor | None = None) -> Motion:
     ):
         main = np.array([net[0], 0.0, net[1]])  # a straight walk: the pelvis path's direction
     else:
-        main = np.nanmean(headings[window], axis=0)
+        early = headings[window][np.isfinite(headings[window]).all(axis=1)]
+        main = early.mean(axis=0) if len(early) else np.full(3, np.nan)
     if not np.isfinite(main).all() or np.linalg.norm(main[[0, 2]]) < 1e-9:
         raise NotEnoughDataError(
             "cannot tell the walking direction: the pelvis does not move and the "

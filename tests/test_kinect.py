@@ -586,6 +586,7 @@ HEADER = "Time_ms,SpineBase_X,SpineBase_Y,SpineBase_Z,HipLeft_X,HipLeft_Y,HipLef
             r":1: header: joint 'KneeLeft' has no Z column",
         ),
         ("Head;1;2;3\nNeck;1;2\n", r":2: expected Joint;x;y;z"),
+        ("Head;1;2\nNeck;1;2;3\n", r":1: expected Joint;x;y;z"),
         ("Head;1;2;3\nNeck;1;2;x\n", r":2: joint 'Neck': 'x'"),
         (
             "Head;1;2;3\nNeck;1;2;3\nHead;1;2;3\nSpine;1;2;3\nHead;1;2;3\nNeck;1;2;3\n",
@@ -683,3 +684,32 @@ def test_fuzz_numeric_tables_parse_or_fail_cleanly(frames, seed):
             assert finite.all()
         else:  # every missing position is marked not tracked
             assert m.tracking.shape == (m.n_frames, 2) and ((m.tracking == NOT_TRACKED) | finite).all()
+
+
+@settings(max_examples=30, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(st.integers(0, 2**32 - 1), st.integers(2, 120), st.floats(0, 0.5), st.floats(0, 0.3), st.booleans())
+def test_fuzz_damaged_recordings_run_the_whole_pipeline_cleanly(seed, frames, noise, holes, with_states):
+    """Noise, zeroed joints, a body jump and uneven timestamps on a real-looking walk: the reader either
+    gives segments without numpy warnings or a MotionFormatError."""
+    rng = np.random.default_rng(seed)
+    camera = to_camera(synthetic_walk(duration=4.0))[:frames] + rng.normal(0, noise, (frames, 19, 3))
+    camera[rng.random(camera.shape[:2]) < holes] = 0.0
+    camera[rng.integers(0, frames) :] += rng.normal(0, 1.5, 3)
+    times = np.cumsum(rng.choice([33.0, 33.0, 66.0, 20.0, 500.0], frames))
+    states = rng.integers(0, 3, camera.shape[:2])
+    header = ["Time_ms"] + [f"{n}_{a}" for n in V2_NAMES for a in "XYZ"]
+    header += [f"{n}_tracked" for n in V2_NAMES] if with_states else []
+    rows = [
+        [f"{times[f]:g}"]
+        + [f"{v:.5f}" for v in camera[f].ravel()]
+        + ([str(s) for s in states[f]] if with_states else [])
+        for f in range(frames)
+    ]
+    text = "\n".join(",".join(r) for r in [header, *rows])
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", RuntimeWarning)
+        try:
+            segments = parse_kinect(text, "damaged.csv")
+        except MotionFormatError:
+            return
+    assert segments and all(m.n_frames >= 1 and m.positions.shape[1:] == (19, 3) for m in segments)

@@ -429,7 +429,7 @@ def _parse_long(text: str, path) -> _Raw:
     fast = _parse_long_regular(lines)
     if fast is not None:
         return fast
-    first = _long_fields(lines[0][1])[0]
+    first = lines[0][1].split(";")[0].strip()
     frames: list[dict[str, list[str]]] = []
     starts: list[int] = []
     for n, line in lines:
@@ -1157,7 +1157,11 @@ def _layout(text: str) -> str:
     if head.startswith(("{", "[")):
         return "json"
     first = next((line for line in head.splitlines() if line.strip()), "")
-    return "long" if _long_fields(first) is not None else "wide"
+    fields = [f.strip() for f in first.split(";")]
+    looks_long = (
+        len(fields) >= 2 and fields[0] and not _is_number(fields[0]) and all(map(_is_number, fields[1:]))
+    )
+    return "long" if looks_long else "wide"
 
 
 _PARSERS = {"json": _parse_json, "long": _parse_long, "wide": _parse_wide}
