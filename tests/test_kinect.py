@@ -282,6 +282,20 @@ def test_ucalgary_toward_camera_walks_in_the_walker_frame(shared_data):
     assert checked >= 18
 
 
+@pytest.mark.parametrize("name", ["micha_walk.skl", "micha_start.skl"])
+def test_real_walks_across_the_view_in_the_walker_frame(shared_data, name):
+    m = read_kinect(shared_data / KINECT / "gaitkinect_ranbernstein/miky" / name)[0]
+    pelvis = m.pelvis_trajectory()
+    assert pelvis[-1, 2] - pelvis[0, 2] > 1.8  # the walk runs along +Z ...
+    assert abs(pelvis[-1, 0] - pelvis[0, 0]) < 0.3  # ... though the sensor saw it sideways
+    sensor = np.array(m.meta["sensor_position"])
+    assert abs(sensor[0]) > 1.5  # the camera stands to the side of the walk
+    feet = m.positions[:, [m.skeleton.canonical["left_toe"], m.skeleton.canonical["right_toe"]], 1]
+    assert abs(np.nanmedian(np.nanmin(feet, axis=1))) < 0.02
+    assert 0.8 < np.median(pelvis[:, 1]) < 1.2
+    assert stance_foot_speed(m) < 0.35
+
+
 def test_synthetic_walk_in_a_tilted_rotated_camera_is_recovered(tmp_path):
     truth = synthetic_walk()
     camera = to_camera(truth, jitter=0.004)
