@@ -66,8 +66,9 @@ def save_answer():
     there already compare keys and values (update + audit row on a change).
     """
     s = db.session()
+    connection = s.connection()  # Core all the way: no ORM identity map for a few rows
     participant_id = session.get("participant_id")
-    person = s.execute(select(*ANSWERING).where(Participant.id == participant_id)).first() if participant_id else None
+    person = connection.execute(select(*ANSWERING).where(Participant.id == participant_id)).first() if participant_id else None
     if not may_take_part(person):
         abort(404)
     if next_step(person) != ".trial":
@@ -76,7 +77,7 @@ def save_answer():
     trial_id = data.get("trial_id")
     trial = None
     if isinstance(trial_id, int) and not isinstance(trial_id, bool):
-        trial = s.execute(select(Trial.id, Trial.kind).where(Trial.id == trial_id,
+        trial = connection.execute(select(Trial.id, Trial.kind).where(Trial.id == trial_id,
                                                              Trial.participant_id == person.id)).first()
     if trial is None:
         return bad_request("trial_id is not a trial assigned to you")
@@ -97,25 +98,25 @@ def save_answer():
 
     now = datetime.now(UTC)
     where = (Response.participant_id == person.id, Response.trial_id == trial.id, Response.question == question)
-    inserted = s.execute(
-        _insert(s.bind.dialect.name)(Response)
+    inserted = connection.execute(
+        _insert(connection.dialect.name)(Response)
         .values(participant_id=person.id, trial_id=trial.id, question=question, value=value, idempotency_key=key,
                 response_time_ms=elapsed, created_at=now, updated_at=now)
         .on_conflict_do_nothing(index_elements=RESPONSE_KEY)).rowcount == 1
     if inserted and person.started_at is None:
-        s.execute(update(Participant).where(Participant.id == person.id, Participant.started_at.is_(None))
+        connection.execute(update(Participant).where(Participant.id == person.id, Participant.started_at.is_(None))
                   .values(started_at=now))
     if not inserted:
-        existing = s.execute(select(Response.value, Response.idempotency_key).where(*where).with_for_update()).one()
+        existing = connection.execute(select(Response.value, Response.idempotency_key).where(*where).with_for_update()).one()
         if existing.idempotency_key != key:  # a new answer, not a retry of the saved one
             if existing.value != value:
-                s.execute(insert(ResponseAudit).values(participant_id=person.id, trial_id=trial.id, question=question,
+                connection.execute(insert(ResponseAudit).values(participant_id=person.id, trial_id=trial.id, question=question,
                                                        old_value=existing.value, new_value=value,
                                                        idempotency_key=key, at=now))
             changes = {"value": value, "idempotency_key": key, "updated_at": now}
             if elapsed is not None:
                 changes["response_time_ms"] = elapsed
-            s.execute(update(Response).where(*where).values(**changes))
+            connection.execute(update(Response).where(*where).values(**changes))
         else:
             value = existing.value
     s.commit()

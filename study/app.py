@@ -45,6 +45,7 @@ def _defaults(instance: Path) -> dict[str, Any]:
         "SESSION_COOKIE_HTTPONLY": True,
         "SESSION_COOKIE_SAMESITE": "Lax",
         "PERMANENT_SESSION_LIFETIME": timedelta(days=14),
+        "SESSION_REFRESH_EACH_REQUEST": False,  # the cookie is re-signed only when the session changes
         "AUTO_MIGRATE": True,
         "RESUME_JOBS": True,
         "STIMULUS_RENDERER": None,  # callable(trial_spec, out_path, context); None → study.pipeline
