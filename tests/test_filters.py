@@ -117,3 +117,19 @@ def test_fill_gaps_does_not_extrapolate_at_the_ends():
     pos[:3, 2] = np.nan
     out = fill_gaps(m.copy(positions=pos))
     assert np.isnan(out.positions[:3, 2]).all()
+
+
+def test_fill_gaps_on_a_rotational_motion_slerps_nan_quaternions_back():
+    frames, fps = 60, 30.0
+    t = np.arange(frames) / fps
+    truth = Rotation.from_rotvec(np.stack([0.4 * np.sin(2 * np.pi * t), 0 * t, 0 * t], axis=1)).as_quat()
+    quats = np.stack([truth, truth], axis=1)
+    quats[20:23, 1] = np.nan
+    root = np.stack([0 * t, 0 * t + 1.0, t], axis=1)
+    root[40:42] = np.nan
+    sk = Skeleton(["Hips", "Spine"], [-1, 0], [[0, 1, 0], [0, 0.2, 0]])
+    out = fill_gaps(Motion(sk, fps, rotations=quats, root_positions=root))
+    assert np.isfinite(out.rotations).all() and np.isfinite(out.root_positions).all()
+    err = (Rotation.from_quat(out.rotations[20:23, 1]) * Rotation.from_quat(truth[20:23]).inv()).magnitude()
+    assert err.max() < 0.01
+    assert np.allclose(out.root_positions[40:42, 2], t[40:42], atol=1e-6)
