@@ -265,3 +265,19 @@ def test_progress_and_exports(app, client):
         assert sorted(web.labelled_pairs()) == [("A", "B", -1), ("A", "C", -1), ("B", "A", -1), ("B", "C", -1)]
     report = client.get(f"/researcher/studies/{study_id}/report.json").json
     assert report["progress"]["finished"] == 1 and report["labels"]["-1"] == 4
+
+
+def test_import_accepts_the_documented_column_aliases(app, tmp_path, shared_data):
+    glb = shared_data / "avatars" / "CesiumMan.glb"
+    with app.app_context():
+        s = db.session()
+        study = operations.create_study(s, {"name": "aliases"})
+        added = operations.import_participants(
+            s, study, f"Code,Gender,height,shirt,trousers,avatar\nP1,female,1.70,#112233,#445566,\nP2,male,,,,{glb}\n",
+            "aliases.csv")
+        people = {p.code: p.avatar for p in study.participants}
+    assert added == 2
+    assert (people["P1"]["height"], people["P1"]["top"], people["P1"]["bottom"]) == (1.7, "#112233", "#445566")
+    assert people["P2"] == {"glb": str(glb)}
+    with app.app_context(), pytest.raises(operations.ParticipantImportError, match="unknown column 'hat'"):
+        operations.import_participants(db.session(), study, "code,gender,hat\nP3,male,red\n", "hat.csv")
