@@ -119,7 +119,7 @@ def test_fill_gaps_does_not_extrapolate_at_the_ends():
     assert np.isnan(out.positions[:3, 2]).all()
 
 
-def test_fill_gaps_on_a_rotational_motion_slerps_nan_quaternions_back():
+def test_fill_gaps_on_a_rotational_motion_interpolates_nan_quaternions():
     frames, fps = 60, 30.0
     t = np.arange(frames) / fps
     truth = Rotation.from_rotvec(np.stack([0.4 * np.sin(2 * np.pi * t), 0 * t, 0 * t], axis=1)).as_quat()
@@ -131,5 +131,5 @@ def test_fill_gaps_on_a_rotational_motion_slerps_nan_quaternions_back():
     out = fill_gaps(Motion(sk, fps, rotations=quats, root_positions=root))
     assert np.isfinite(out.rotations).all() and np.isfinite(out.root_positions).all()
     err = (Rotation.from_quat(out.rotations[20:23, 1]) * Rotation.from_quat(truth[20:23]).inv()).magnitude()
-    assert err.max() < 0.01
+    assert err.max() < 0.03  # component PCHIP + renormalization: within 2 degrees over a 0.1 s gap
     assert np.allclose(out.root_positions[40:42, 2], t[40:42], atol=1e-6)
