@@ -2,12 +2,18 @@
 
 The walker is angle-driven. Sagittal joint angles follow normative gait curves (Perry & Burnfield; Winter)
 written as keyframes over the gait cycle and reshaped by the parameters (knee stance/swing flexion, ankle
-push-off, stance fraction …); the pelvis rotates, tilts and drops, the trunk counter-rotates and the arms
-swing opposite to the legs. The root is then *solved*, not drawn: its height puts the lowest point of
-either foot (heel or ball) on the floor, and its horizontal velocity cancels the velocity of the foot in
-contact, so stance feet stay planted. The hip flexion range is solved (secant iterations on one cycle)
-so that the legs realize ``stride_length_m``, which keeps ``speed = stride_length × cadence / 2`` true of
-the generated motion, not only of the parameters.
+push-off, stance fraction …); the foot stays flat from loading response to heel rise (ankle rocker); the
+pelvis rotates, tilts and drops, the trunk counter-rotates and the arms swing opposite to the legs.
+
+The root is then *solved*, not drawn. Its height comes from the supporting feet (the lowest point of each,
+heel or ball, on the floor; the swinging foot is let down so the pelvis sinks into double support) and is
+lowered where a planted leg could not reach; its horizontal velocity cancels the velocity of the feet in
+contact, weighted from the trailing to the leading foot over double support. A final pass re-solves both
+legs with analytic two-bone IK so that each stance foot stays exactly where it landed, on the floor, rolling
+onto its ball where the leg cannot reach (forefoot rocker), while swinging feet clear the floor. The hip
+flexion range is solved (secant iterations on one cycle) so that the legs realize ``stride_length_m``,
+which keeps ``speed = stride_length × cadence / 2`` true of the generated motion, not only of the
+parameters. Everything is vectorized over frames.
 
 Conventions: metres, seconds, radians inside (parameters carry their unit in their name: ``_deg``, ``_m``,
 ``_hz``, ``_s``); walker frame +Z forward, Y up, +X to the walker's left, floor y = 0; the rest pose stands
