@@ -13,6 +13,7 @@ from __future__ import annotations
 import hashlib
 import json
 import os
+import warnings
 from collections.abc import Callable
 from functools import cached_property
 from io import BytesIO
@@ -76,8 +77,14 @@ class _Reader:
         self.path = path
         if not path.is_file():
             raise GlbError(path, "no such file")
+        with open(path, "rb") as fh:
+            magic = fh.read(4)
+        if magic != b"glTF":
+            raise GlbError(path, f"not a glTF binary (starts with {magic!r}, expected b'glTF')")
         try:
-            self.gltf = pygltflib.GLTF2().load(str(path))
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore")  # pygltflib warns on stderr before failing
+                self.gltf = pygltflib.GLTF2().load(str(path))
         except Exception as err:  # pygltflib raises whatever its parser meets
             raise GlbError(path, f"not a readable glTF binary ({type(err).__name__}: {err})") from None
         if self.gltf is None:

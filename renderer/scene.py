@@ -102,13 +102,14 @@ def look_at(eye: np.ndarray, target: np.ndarray) -> np.ndarray:
 
 
 def camera_poses(centre: np.ndarray, direction: np.ndarray, subject_height: float,
-                 settings: RenderSettings) -> np.ndarray:
+                 settings: RenderSettings, spread: float = 0.0) -> np.ndarray:
     """(F, 4, 4) camera poses: at the view's azimuth on the walker's right (so a side view shows the walk
-    left to right), far enough that ``framing × height`` fills the frame, aimed at mid-body."""
+    left to right), far enough that ``framing × height`` fills the frame, or that walkers up to ``spread``
+    metres from the centre fit across it, aimed at mid-body."""
     azimuth = np.radians(VIEWS[settings.view])
     right = np.cross(direction, [0.0, 1.0, 0.0])  # the walker's right when facing ``direction``
     offset_dir = np.cos(azimuth) * direction + np.sin(azimuth) * right
-    visible = settings.framing * subject_height
+    visible = max(settings.framing * subject_height, (2 * spread + 1.0) * settings.height / settings.width)
     distance = visible / 2 / np.tan(np.radians(settings.yfov_deg) / 2)
     target_y = 0.5 * subject_height
     eye_y = 0.55 * subject_height
@@ -262,7 +263,8 @@ def render_frames(actors: list[Actor], settings: RenderSettings) -> Iterator[np.
     fill = look_at(np.array([3.0, 2.0, -1.0]), np.zeros(3))
     scene.add(pyrender.DirectionalLight(color=[1.0, 0.98, 0.95], intensity=2.6), pose=key)
     scene.add(pyrender.DirectionalLight(color=[0.9, 0.93, 1.0], intensity=1.2), pose=fill)
-    poses = camera_poses(centre, direction, subject_height, settings)
+    spread = max(float(np.linalg.norm((m.pelvis_trajectory() - centre)[:, [0, 2]], axis=1).max()) for m in motions)
+    poses = camera_poses(centre, direction, subject_height, settings, spread if len(motions) > 1 else 0.0)
     camera = pyrender.PerspectiveCamera(yfov=np.radians(settings.yfov_deg), aspectRatio=settings.width / settings.height,
                                         znear=0.05, zfar=200.0)
     camera_node = scene.add(camera, pose=poses[0])
