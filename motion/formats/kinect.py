@@ -837,6 +837,7 @@ def _time_segments(raw: _Raw) -> tuple[float, list[tuple[int, int, np.ndarray | 
     positive = steps[steps > 0]
     if len(positive) == 0:
         fps = raw.fps or NOMINAL_FPS
+        raw.warnings.append(f"every frame has the same timestamp: frames assumed at {fps:g} Hz")
         return float(fps), [(0, len(raw.positions), None)]
     nominal = float(np.median(positive))
     regular = positive[positive <= GAP_FACTOR * nominal]
@@ -856,23 +857,25 @@ def _time_segments(raw: _Raw) -> tuple[float, list[tuple[int, int, np.ndarray | 
 
 def _uniform(
     positions: np.ndarray, tracking: np.ndarray | None, times: np.ndarray | None, fps: float
-) -> tuple[np.ndarray, np.ndarray | None, bool]:
-    """Positions on a uniform grid at ``fps`` when the timestamps are irregular (duplicates dropped)."""
+) -> tuple[np.ndarray, np.ndarray | None, list[str]]:
+    """Positions on a uniform grid at ``fps`` when the timestamps are irregular (frames repeating a
+    timestamp dropped), with what was done."""
     if times is None or len(times) < 2:
-        return positions, tracking, False
+        return positions, tracking, []
     keep = np.concatenate([[True], np.diff(times) > 0])
+    notes = [] if keep.all() else [f"{int((~keep).sum())} frame(s) repeating a timestamp dropped"]
     positions, times = positions[keep], times[keep]
     tracking = None if tracking is None else tracking[keep]
     steps = np.diff(times)
     if len(steps) == 0 or np.all(np.abs(steps * fps - 1) <= IRREGULAR_TOLERANCE):
-        return positions, tracking, not keep.all()
+        return positions, tracking, notes
     grid = times[0] + np.arange(int(np.floor((times[-1] - times[0]) * fps + 1e-9)) + 1) / fps
     resampled = interp1d(times, positions, axis=0, assume_sorted=True)(np.clip(grid, times[0], times[-1]))
     if tracking is not None:
         nearest = np.clip(np.searchsorted(times, grid), 1, len(times) - 1)
         nearest -= (grid - times[nearest - 1]) < (times[nearest] - grid)
         tracking = tracking[nearest]
-    return resampled, tracking, True
+    return resampled, tracking, [*notes, f"irregular timestamps resampled onto a uniform {fps:.3g} Hz grid"]
 
 
 def _span(a: int, b: int, fps: float, offset: float) -> str:
@@ -1040,12 +1043,10 @@ def _segments(raw: _Raw, path, *, clean: bool, walker_frame: bool, max_gap_s: fl
     motions: list[Motion] = []
     uncut: list[tuple[Motion, list[str], list[str]]] = []
     for i, (a, b, times) in enumerate(runs):
-        seg_pos, seg_track, resampled = _uniform(
+        seg_pos, seg_track, notes = _uniform(
             positions[a:b], None if tracking is None else tracking[a:b], times, fps
         )
-        warn = list(raw.warnings)
-        if resampled:
-            warn.append(f"segment {i}: irregular timestamps resampled onto a uniform {fps:.3g} Hz grid")
+        warn = [*raw.warnings, *(f"segment {i}: {note}" for note in notes)]
         meta = dict(
             base_meta,
             time_segment=i,
