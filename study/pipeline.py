@@ -134,6 +134,13 @@ def gaitweb(records: Iterable[Mapping[str, object]], study: str) -> GaitWeb:
     return GaitWeb.from_records(records, study=study)
 
 
+def analysis_report(web: GaitWeb) -> str:
+    """The analysis wing's HTML report of a gait-web."""
+    from analysis.report import build_report
+
+    return build_report(web).html
+
+
 def train_model(web: GaitWeb, walks: Mapping[str, tuple[str, str | None]], out_dir: Path) -> tuple[Path, dict]:
     """Train the analysis wing's pair classifier on the web's labels and each subject's walk; returns the
     new model version's folder (under ``out_dir``) and its card. The walks are linked into a scratch folder under the subjects' codes, as it expects."""

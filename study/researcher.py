@@ -244,16 +244,22 @@ def export_gaitweb(study_id: int, fmt: str):
     return response
 
 
-@researcher.get("/studies/<int:study_id>/report.json")
+@researcher.get("/studies/<int:study_id>/report.html")
 @login_required
 def report(study_id: int):
-    """The analysis summary of the study: progress and the label counts of the gait-web."""
+    """The analysis wing's report of the study's gait-web (recognition, Likert distribution, …): one
+    self-contained HTML page (inline style and images, hence its own narrow CSP)."""
     study = _study(study_id)
-    s = db.session()
-    tidy = exports.tidy_responses(s, study)
-    summary = {"study": study.name, "progress": exports.progress(s, study),
-               "labels": {str(k): int(v) for k, v in tidy["label"].value_counts(dropna=False).items()}}
-    return Response(json.dumps(summary, indent=1, default=str), mimetype="application/json")
+    records = exports.gaitweb_records(exports.tidy_responses(db.session(), study))
+    try:
+        html = pipeline.analysis_report(pipeline.gaitweb(records.to_dict("records"), study.name))
+    except GaitwebError as err:
+        return study_page_error(study_id, [str(err)])
+    response = Response(html, mimetype="text/html")
+    response.headers["Content-Security-Policy"] = ("default-src 'none'; style-src 'unsafe-inline'; "
+                                                   "img-src data:; frame-ancestors 'none'")
+    response.headers["Cache-Control"] = "private, no-store"
+    return response
 
 
 @researcher.post("/studies/<int:study_id>/train")

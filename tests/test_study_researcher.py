@@ -263,8 +263,9 @@ def test_progress_and_exports(app, client):
         path.write_bytes(response.data)
         web = GaitWeb.read(path)
         assert sorted(web.labelled_pairs()) == [("A", "B", -1), ("A", "C", -1), ("B", "A", -1), ("B", "C", -1)]
-    report = client.get(f"/researcher/studies/{study_id}/report.json").json
-    assert report["progress"]["finished"] == 1 and report["labels"]["-1"] == 4
+    report = client.get(f"/researcher/studies/{study_id}/report.html")
+    assert report.status_code == 200 and report.mimetype == "text/html"
+    assert "data:image/png;base64," in report.text and "img-src data:" in report.headers["Content-Security-Policy"]
 
 
 def test_import_accepts_the_documented_column_aliases(app, tmp_path, shared_data):
