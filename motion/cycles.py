@@ -287,8 +287,14 @@ def detect_events(motion: Motion, *, cutoff_hz: float = EVENT_CUTOFF_HZ) -> list
 
 
 # ----------------------------------------------------------------------------- cycles
-def _check(signals: _Signals, events: list[GaitEvent], foot: str, a: GaitEvent, b: GaitEvent) -> str | None:
-    """Why the candidate cycle a → b of ``foot`` is not a clean stride, or None when it is."""
+def _between(events: list[GaitEvent], frames: np.ndarray, a: GaitEvent, b: GaitEvent) -> list[GaitEvent]:
+    """The events (sorted by frame, at ``frames``) from ``a`` to ``b``, both included."""
+    return events[int(np.searchsorted(frames, a.frame, "left")):int(np.searchsorted(frames, b.frame, "right"))]
+
+
+def _check(signals: _Signals, span: list[GaitEvent], foot: str, a: GaitEvent, b: GaitEvent) -> str | None:
+    """Why the candidate cycle a → b of ``foot`` (``span``: the events from a to b) is not a clean stride,
+    or None when it is."""
     fps = signals.fps
     duration = (b.frame - a.frame) / fps
     if not MIN_CYCLE_S <= duration <= MAX_CYCLE_S:
@@ -297,7 +303,7 @@ def _check(signals: _Signals, events: list[GaitEvent], foot: str, a: GaitEvent, 
     other = FEET[1 - FEET.index(foot)]
     if not signals.valid[foot][lo:hi].all():
         return "gap (foot or pelvis not tracked)"
-    inside = [e for e in events if a.frame < e.frame < b.frame]
+    inside = [e for e in span if a.frame < e.frame < b.frame]
     strikes = [e for e in inside if e.foot == foot and e.kind == HEEL_STRIKE]
     if len(strikes) != 1:
         return f"events do not alternate ({len(strikes)} heel strikes of the {foot} foot)"
@@ -333,14 +339,15 @@ def find_cycles(motion: Motion, *, foot: str | None = None, cutoff_hz: float = E
         raise GaitwebError(f"foot must be 'left' or 'right', not {foot!r}")
     signals = _signals(motion, cutoff_hz)
     events = _events_from(signals)
+    frames = np.array([e.frame for e in events])
     kept, rejected = [], []
     for side in [foot] if foot else FEET:
         toe_offs = [e for e in events if e.foot == side and e.kind == TOE_OFF]
         for a, b in zip(toe_offs, toe_offs[1:], strict=False):
-            reason = _check(signals, events, side, a, b)
+            span = _between(events, frames, a, b)
+            reason = _check(signals, span, side, a, b)
             if reason is None:
-                inside = tuple(e for e in events if a.frame <= e.frame <= b.frame)
-                kept.append(GaitCycle(side, a.frame, b.frame, motion.fps, inside))
+                kept.append(GaitCycle(side, a.frame, b.frame, motion.fps, tuple(span)))
             else:
                 rejected.append((side, a.frame, b.frame, reason))
     kept, irregular = _regular(kept)
