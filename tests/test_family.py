@@ -14,6 +14,7 @@ from analysis.classifier import SIMILAR
 from analysis.models import CARD_FORMAT, save_model
 from motion.errors import GaitwebError
 from motion.io import load, save_bvh
+from motion.noise import kinect_capture, write_kinect_csv
 from synthesis.database import GaitDatabase, descriptor_distances
 from synthesis.evaluate import train_pair_model, walker_walks
 from synthesis.family import family, random_step
@@ -24,7 +25,8 @@ def population():
     walks, distance_fn = walker_walks(18, seed=5)
     database = GaitDatabase.from_motions([m for _, m in walks[:16]], ids=[s for s, _ in walks[:16]])
     model = train_pair_model(database.descriptors, distance_fn(database)[:16, :16], database.ids)
-    return database, model, walks[16][1]
+    # the user walks in front of a sensor and is in the database (the paper's design: participants are the database)
+    return database, model, kinect_capture(walks[3][1], seed=2), [m for _, m in walks[:16]]
 
 
 def test_random_step_keeps_weights_a_distribution():
@@ -37,7 +39,7 @@ def test_random_step_keeps_weights_a_distribution():
 
 
 def test_family_members_are_similar_and_distinct(population):
-    database, model, query = population
+    database, model, query, _ = population
     motions, report = family(query, database, model, count=5, epsilon=0.3, seed=1, n_cycles=2)
     assert len(motions) == 5 == len(report["members"])
     assert len(report["members"][0]["weights"]) == len(report["blended_walks"])
@@ -61,7 +63,7 @@ def test_family_members_are_similar_and_distinct(population):
 
 
 def test_family_is_reproducible_by_seed(population):
-    database, model, query = population
+    database, model, query, _ = population
     _, a = family(query, database, model, count=2, epsilon=0.3, seed=7, n_cycles=1)
     _, b = family(query, database, model, count=2, epsilon=0.3, seed=7, n_cycles=1)
     _, c = family(query, database, model, count=2, epsilon=0.3, seed=8, n_cycles=1)
@@ -71,23 +73,21 @@ def test_family_is_reproducible_by_seed(population):
 
 @pytest.mark.parametrize("options", [{"count": 0, "epsilon": 0.1}, {"count": 2, "epsilon": 0.0}])
 def test_family_rejects_bad_options(population, options):
-    database, model, query = population
+    database, model, query, _ = population
     with pytest.raises(GaitwebError):
         family(query, database, model, **options)
 
 
 def test_cli_family_writes_members_and_report(population, tmp_path):
-    database, model, query = population
+    database, model, query, motions = population
     walks = tmp_path / "db"
     walks.mkdir()
-    from motion.walker import generate_walker
-
-    for seed in range(60, 70):
-        save_bvh(generate_walker(seed, duration_s=4.0), walks / f"w{seed}.bvh")
+    for k, motion in enumerate(motions):
+        save_bvh(motion, walks / f"w{k:02d}.bvh")
     model_dir = save_model(tmp_path / "model", model.classifier, model.settings, model.gait_ids, model.table,
                            {"card_format": CARD_FORMAT, "versions": {"scikit-learn": sklearn.__version__}})
-    q = tmp_path / "q.bvh"
-    save_bvh(query, q)
+    q = tmp_path / "q.csv"
+    write_kinect_csv(query, q)
     out = tmp_path / "family"
     done = subprocess.run([sys.executable, "-c", "from study.cli import main; main()", "family", str(q), "--database",
                            str(walks), "--model", str(model_dir), "--count", "3", "--epsilon", "0.2", "--cycles", "2",
