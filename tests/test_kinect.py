@@ -321,6 +321,28 @@ def test_generated_walker_seen_by_a_tilted_camera_is_recovered(tmp_path):
     assert np.abs(ours - truth).max() < 0.06
 
 
+@pytest.mark.parametrize("camera", ["side", "front", "oblique"])
+def test_simulated_kinect_captures_of_a_walker_come_back_in_the_walker_frame(tmp_path, camera):
+    """Round trip through the noise wing: walker → Kinect-v2-like capture in camera space (jitter, inferred
+    joints, dropouts, field of view) → CSV → read_kinect."""
+    from motion.noise import kinect_body, kinect_capture, write_kinect_csv
+    from motion.walker import generate_walker
+
+    walker = generate_walker(7, duration_s=8.0, fps=60.0)
+    names, clean = kinect_body(walker.resampled(30.0))
+    write_kinect_csv(kinect_capture(walker, seed=0, camera=camera), tmp_path / "capture.csv")
+    m = read_kinect(tmp_path / "capture.csv")[0]
+    pelvis = m.pelvis_trajectory()
+    assert np.median(pelvis[:, 1]) == pytest.approx(
+        np.median(clean[:, names.index("SpineBase"), 1]), abs=0.04
+    )
+    assert pelvis[-1, 2] - pelvis[0, 2] > 1.5 and abs(pelvis[-1, 0] - pelvis[0, 0]) < 0.2
+    assert m.meta["floor_rms_m"] < 0.04
+    assert np.median(joint(m, "HipLeft")[:, 0] - joint(m, "HipRight")[:, 0]) > 0.05
+    if camera == "front":  # the walker stops 1 m before the sensor: the feet leave the field of view
+        assert "legs_out_of_view" in m.meta["flags"]
+
+
 def test_walker_frame_of_a_rotational_motion_in_a_tilted_frame():
     from motion.frames import to_walker_frame
     from motion.walker import generate_walker
