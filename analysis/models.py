@@ -31,7 +31,7 @@ from motion.errors import GaitwebError
 from motion.io import load
 from motion.motion import Motion
 
-from .classifier import SIMILAR, PairClassifier, stack_pairs
+from .classifier import DISSIMILAR, SIMILAR, PairClassifier, stack_pairs
 from .descriptor import DESCRIPTOR_NAMES, DESCRIPTOR_VERSION, describe
 from .evaluation import DEFAULT_SPLITS, PairData, evaluate, format_table, summary
 from .gaitweb import GaitWeb
@@ -115,7 +115,7 @@ class TrainedModel:
         forward = self.classifier.predict_proba(np.hstack([query, X_database]))[:, similar_column]
         backward = self.classifier.predict_proba(np.hstack([X_database, query]))[:, similar_column]
         probability = (forward + backward) / 2
-        return np.where(probability >= 0.5, SIMILAR, -SIMILAR), probability
+        return np.where(probability >= 0.5, SIMILAR, DISSIMILAR), probability
 
 
 def file_sha256(path: str | os.PathLike) -> str:
