@@ -11,6 +11,7 @@ from pathlib import Path
 import networkx as nx
 import numpy as np
 import pandas as pd
+from matplotlib.collections import LineCollection
 from matplotlib.figure import Figure
 from matplotlib.lines import Line2D
 from matplotlib.patches import FancyArrowPatch
@@ -23,6 +24,8 @@ GENDER_COLOURS = {"female": "#f4c2d7", "male": "#b7d3f2"}
 QUESTION_COLOURS = {"Q1": "#7f7f7f", "Q2": "#1f77b4"}
 FORMATS = ("png", "svg")
 DEFAULT_RULE = LabelRule()
+MAX_ARROWS = 400
+MAX_NODE_LABELS = 120
 
 
 def save_figure(figure: Figure, stem: str | Path) -> list[Path]:
@@ -37,7 +40,9 @@ def save_figure(figure: Figure, stem: str | Path) -> list[Path]:
 def gaitweb_figure(web: GaitWeb, rule: LabelRule = DEFAULT_RULE, title: str | None = None) -> Figure:
     """Vertices on a circle, one arrow per judgement i → j: green similar, red dissimilar, grey unlabelled.
 
-    Parallel edges (the same pair in several studies) and the two directions of a pair bend apart.
+    Parallel edges (the same pair in several studies) and the two directions of a pair bend apart. Above
+    `MAX_ARROWS` judgements the edges become one collection of straight lines (arrow patches cost about
+    10 ms each to render) and above `MAX_NODE_LABELS` gaits the vertices lose their names; the title says so.
     """
     graph = web.graph
     nodes = sorted(graph.nodes, key=lambda n: (str(graph.nodes[n].get("gender", "")), str(n)))
@@ -51,21 +56,34 @@ def gaitweb_figure(web: GaitWeb, rule: LabelRule = DEFAULT_RULE, title: str | No
         return figure
     positions = nx.circular_layout(nodes)
     attribute = rule.question.lower()
-    seen: dict[tuple[str, str], int] = {}
-    for source, target, data in graph.edges(data=True):
-        parallel = seen.get((source, target), 0)
-        seen[(source, target)] = parallel + 1
-        label = rule.label(data[attribute]) if attribute in data else None
-        ax.add_patch(FancyArrowPatch(positions[source], positions[target], arrowstyle="-|>", mutation_scale=10,
-                                     connectionstyle=f"arc3,rad={0.08 + 0.06 * parallel}",
-                                     color=LABEL_COLOURS[label], lw=1.0, alpha=0.85, shrinkA=9, shrinkB=9,
-                                     zorder=1))
+    edges = [(source, target, rule.label(data[attribute]) if attribute in data else None)
+             for source, target, data in graph.edges(data=True)]
+    notes = []
+    if len(edges) <= MAX_ARROWS:
+        seen: dict[tuple[str, str], int] = {}
+        for source, target, label in edges:
+            parallel = seen.get((source, target), 0)
+            seen[(source, target)] = parallel + 1
+            ax.add_patch(FancyArrowPatch(positions[source], positions[target], arrowstyle="-|>", mutation_scale=10,
+                                         connectionstyle=f"arc3,rad={0.08 + 0.06 * parallel}",
+                                         color=LABEL_COLOURS[label], lw=1.0, alpha=0.85, shrinkA=9, shrinkB=9,
+                                         zorder=1))
+    else:
+        segments = np.array([(positions[source], positions[target]) for source, target, _ in edges])
+        colours = [LABEL_COLOURS[label] for *_, label in edges]
+        ax.add_collection(LineCollection(segments, colors=colours, linewidths=0.4, alpha=0.5, zorder=1))
+        notes.append(f"lines without arrowheads above {MAX_ARROWS} judgements")
     xy = np.array([positions[n] for n in nodes])
     colours = [GENDER_COLOURS.get(str(graph.nodes[n].get("gender")), "#e0e0e0") for n in nodes]
-    ax.scatter(xy[:, 0], xy[:, 1], s=260, c=colours, edgecolors="#333333", linewidths=0.8, zorder=2)
-    font = 7 if len(nodes) > 30 else 8
-    for name, (x, y) in zip(nodes, xy, strict=True):
-        ax.annotate(str(name), (x, y), ha="center", va="center", fontsize=font, zorder=3)
+    named = len(nodes) <= MAX_NODE_LABELS
+    ax.scatter(xy[:, 0], xy[:, 1], s=260 if named else max(4.0, 20000 / len(nodes)), c=colours,
+               edgecolors="#333333", linewidths=0.8 if named else 0.0, zorder=2)
+    if named:
+        font = 7 if len(nodes) > 30 else 8
+        for name, (x, y) in zip(nodes, xy, strict=True):
+            ax.annotate(str(name), (x, y), ha="center", va="center", fontsize=font, zorder=3)
+    else:
+        notes.append(f"names omitted above {MAX_NODE_LABELS} gaits")
     ax.set_xlim(-1.15, 1.15)
     ax.set_ylim(-1.15, 1.15)
     handles = [Line2D([], [], color=LABEL_COLOURS[SIMILAR], label="similar"),
@@ -74,8 +92,9 @@ def gaitweb_figure(web: GaitWeb, rule: LabelRule = DEFAULT_RULE, title: str | No
     handles += [Line2D([], [], marker="o", ls="", markerfacecolor=c, markeredgecolor="#333333", label=g)
                 for g, c in GENDER_COLOURS.items()]
     ax.legend(handles=handles, loc="lower right", fontsize=8, frameon=False)
-    ax.set_title(title or f"Gait-web: {graph.number_of_nodes()} gaits, {graph.number_of_edges()} judgements "
-                          f"(labels from {rule.question})", fontsize=10)
+    heading = (f"Gait-web: {graph.number_of_nodes()} gaits, {graph.number_of_edges()} judgements "
+               f"(labels from {rule.question})")
+    ax.set_title(title or heading + (f"\n({'; '.join(notes)})" if notes else ""), fontsize=10)
     return figure
 
 

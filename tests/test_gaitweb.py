@@ -7,7 +7,7 @@ from datetime import datetime
 import pytest
 
 from analysis.gaitweb import GaitWeb, ResponsesError
-from analysis.plots import draw_gaitweb
+from analysis.plots import draw_gaitweb, gaitweb_figure
 from analysis.recode import DISSIMILAR, SIMILAR
 from analysis.simulate import simulate_study
 from motion.errors import GaitwebError
@@ -110,6 +110,10 @@ def test_drawing_writes_png_and_svg(tmp_path):
     text = svg.read_text(encoding="utf-8")
     assert text.lstrip().startswith("<?xml") and "<svg" in text
     assert "#2e9e44" in text and "#d62728" in text                 # green similar and red dissimilar arrows
+    crowded = simulate_study(150, 5, seed=2, source="latent").web()      # 750 judgements: lines, no names
+    figure = gaitweb_figure(crowded)
+    assert "without arrowheads" in figure.axes[0].get_title() and "names omitted" in figure.axes[0].get_title()
+    assert len(figure.axes[0].collections[0].get_segments()) == 750
 
 
 @pytest.mark.parametrize(("row", "line", "column", "value"), [
