@@ -130,9 +130,9 @@ class SimulatedParticipant:
             next_at += period_s
 
 
-def load(base: str, links: list[str], rate: float, seconds: float, seed: int) -> dict:
-    """Run len(links) participants together at ``rate`` answers/s in total; gather the figures."""
-    people = [None] * len(links)
+def join_all(base: str, links: list[str]) -> list[SimulatedParticipant]:
+    """Every participant follows their link and gets to the trials, all at once."""
+    people: list = [None] * len(links)
 
     def join(i: int) -> None:
         people[i] = SimulatedParticipant(base, links[i])
@@ -142,6 +142,11 @@ def load(base: str, links: list[str], rate: float, seconds: float, seed: int) ->
         t.start()
     for t in threads:
         t.join()
+    return people
+
+
+def answer_all(people: list[SimulatedParticipant], rate: float, seconds: float, seed: int) -> dict:
+    """The participants answer together at ``rate`` answers/s in total; gather the figures."""
     period = len(people) / rate
     stop_at = time.perf_counter() + seconds
     began = time.perf_counter()
@@ -157,6 +162,17 @@ def load(base: str, links: list[str], rate: float, seconds: float, seed: int) ->
     return {"participants": len(people), "answers_per_s": acknowledged / elapsed, "acknowledged": acknowledged,
             "errors": Counter(e for p in people for e in p.errors), "p50_ms": float(np.percentile(latencies, 50)),
             "p99_ms": float(np.percentile(latencies, 99)), "people": people}
+
+
+def server_cpu_s(master_pid: int) -> float:
+    """CPU seconds (user + system) used so far by gunicorn's workers, read from /proc."""
+    ticks = os.sysconf("SC_CLK_TCK")
+    children = Path(f"/proc/{master_pid}/task/{master_pid}/children").read_text().split()
+    total = 0.0
+    for pid in children:
+        fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
+        total += (int(fields[11]) + int(fields[12])) / ticks
+    return total
 
 
 def verify(database_url: str, people) -> tuple[int, int]:
@@ -195,8 +211,11 @@ def main() -> None:
                     break
                 except requests.RequestException:
                     time.sleep(0.2)
-            baseline = load(base, links[:1], rate=20.0, seconds=3.0, seed=0)
-            loaded = load(base, links[1:], rate=args.rate, seconds=args.seconds, seed=1)
+            baseline = answer_all(join_all(base, links[:1]), rate=20.0, seconds=3.0, seed=0)
+            crowd = join_all(base, links[1:])
+            cpu_before = server_cpu_s(server.pid)
+            loaded = answer_all(crowd, rate=args.rate, seconds=args.seconds, seed=1)
+            cpu_per_answer_ms = (server_cpu_s(server.pid) - cpu_before) / max(loaded["acknowledged"], 1) * 1000
         finally:
             os.killpg(server.pid, signal.SIGTERM)
             server.wait(timeout=30)
@@ -208,6 +227,9 @@ def main() -> None:
               f"errors {sum(r['errors'].values())} {dict(r['errors']) or ''}  acknowledged {r['acknowledged']}")
     print(f"ratio load/baseline: p50 x{loaded['p50_ms'] / baseline['p50_ms']:.2f}, "
           f"p99 x{loaded['p99_ms'] / baseline['p99_ms']:.2f}")
+    print(f"server CPU per answer under load: {cpu_per_answer_ms:.2f} ms "
+          f"-> about {1000 / cpu_per_answer_ms:.0f} answers/s per free core; load average now "
+          f"{os.getloadavg()[0]:.1f} on {os.cpu_count()} cores")
     print(f"acknowledged answers in the database: {found}/{acked} {'OK' if found == acked else 'MISSING'}")
     goal = loaded["answers_per_s"] >= GOAL_RATE and loaded["p99_ms"] <= GOAL_P99_MS
     print(f"goal (>= {GOAL_RATE:.0f} answers/s, p99 <= {GOAL_P99_MS:.0f} ms at {args.participants}): "
