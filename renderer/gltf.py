@@ -19,6 +19,7 @@ from functools import cached_property
 from io import BytesIO
 from pathlib import Path
 
+import networkx as nx
 import numpy as np
 from PIL import Image
 from scipy.spatial.transform import Rotation
@@ -216,6 +217,15 @@ def load_glb(path: str | os.PathLike, joint_map: str | os.PathLike | dict | None
     if joint_map is None and (JOINT_MAPS / f"{path.stem.lower()}.json").is_file():
         joint_map = JOINT_MAPS / f"{path.stem.lower()}.json"
     mapping = read_joint_map(joint_map) if isinstance(joint_map, (str, os.PathLike)) else dict(joint_map or {})
+    try:
+        return _skinned_avatar(path, mapping)
+    except GlbError:
+        raise
+    except (IndexError, KeyError, TypeError, ValueError, AttributeError) as err:  # indices, lengths, types
+        raise GlbError(path, f"malformed glTF structure ({type(err).__name__}: {err})") from None
+
+
+def _skinned_avatar(path: Path, mapping: dict[str, str]) -> SkinnedAvatar:
     r = _Reader(path)
     g = r.gltf
     if not g.skins:
@@ -228,6 +238,8 @@ def load_glb(path: str | os.PathLike, joint_map: str | os.PathLike | dict | None
     if not joint_nodes:
         raise GlbError(path, "skin has no joints")
     parent = {c: i for i, n in enumerate(g.nodes) for c in (n.children or [])}
+    if not nx.is_directed_acyclic_graph(nx.DiGraph(list(parent.items()))):
+        raise GlbError(path, "the node hierarchy has a cycle (a node is its own ancestor)")
 
     def world(i: int) -> np.ndarray:
         m = _node_matrix(g.nodes[i])

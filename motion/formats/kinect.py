@@ -537,6 +537,8 @@ def _parse_json(text: str, path) -> _Raw:
         doc = json.loads(text)
     except json.JSONDecodeError as err:
         raise MotionFormatError(f"invalid JSON: {err.msg}", path, err.lineno) from None
+    except RecursionError:
+        raise MotionFormatError("invalid JSON: nested too deeply", path) from None
     if not isinstance(doc, dict) or not isinstance(doc.get("frames"), list) or not doc["frames"]:
         raise MotionFormatError('JSON: expected an object with a non-empty "frames" list', path)
     sensor = doc.get("sensor")

@@ -1,0 +1,435 @@
+"""Helpers of the reliability tests and of ``bench/reliability.py``: a bounded fuzzer for every file reader,
+run in a child process with a memory limit and a per-case timeout.
+
+The fuzzer starts from real files in /work/shared/data (the CesiumMan avatar, CMU and edge-case BVH, ASF/AMC,
+Kinect tables and long text) and from files the project writes itself (Kinect JSON, the responses CSV, a
+participants CSV), and mutates them with hypothesis: truncation, flipped bytes, spliced and repeated chunks,
+huge or negative numbers in place of integers (giant ``Frames:`` counts, accessor counts), deep nesting.
+Every case must end in a ``GaitwebError`` (or succeed); anything else, a case running past its timeout or
+the child dying (memory limit, crash) is a failure.
+
+Run a reader's fuzzing directly: ``python tests/reliability_support.py fuzz bvh --cases 200 --budget 20``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import re
+import resource
+import signal
+import struct
+import subprocess
+import sys
+import tempfile
+import time
+import traceback
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
+from dataclasses import dataclass
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+SHARED_DATA = ROOT.parent / "shared" / "data"
+MEMORY_LIMIT = 3 * 1024**3  # address space of a fuzzing child (bytes)
+CASE_TIMEOUT_S = 10.0  # one file must be accepted or refused within this time
+MAX_CASE_BYTES = 4 * 1024 * 1024  # mutated files are capped (zip-bomb-like repeats stay bounded)
+HUGE_NUMBERS = ("99999999999", "2147483648", "-1", "0", "1e308", "-1e308", "nan", "inf", "1" * 40, "4294967295")
+
+
+# ----------------------------------------------------------------------------- the readers
+@dataclass(frozen=True)
+class Reader:
+    """One file reader under fuzzing: its seeds and how a case is fed to it."""
+
+    name: str
+    suffix: str  # extension of the file a case is written to
+    seeds: Callable[[Path], list[bytes]]  # scratch folder → seed files' bytes
+    read: Callable[[Path, Path], object]  # (case file, scratch folder) → anything; must raise GaitwebError only
+    container: str = "text"  # "text" or "glb" (mutations go inside the JSON chunk of a glb)
+
+
+def _head(path: Path, lines: int) -> bytes:
+    """The first ``lines`` lines of a real file: a short, still valid seed (fuzzing a 2 MB take is slow)."""
+    with path.open("rb") as handle:
+        return b"".join(handle.readline() for _ in range(lines))
+
+
+def _bvh_seeds(_scratch: Path) -> list[bytes]:
+    edge = SHARED_DATA / "edge"
+    small = [edge / "bvhio/example.bvh", edge / "deep-motion-editing/rest.bvh", edge / "fairmotion/sinusoidal.bvh",
+             edge / "pybvh/bvh_example.bvh"]
+    return [p.read_bytes() for p in small] + [_head(edge / "bandai_namco/dataset-1_walk_normal_002.bvh", 120),
+                                              _head(edge / "fairmotion/01_01.bvh", 220)]
+
+
+def _read_bvh(path: Path, _scratch: Path):
+    from motion.formats.bvh import read_bvh
+
+    return read_bvh(path)
+
+
+def _asf_seeds(_scratch: Path) -> list[bytes]:
+    return [(SHARED_DATA / "edge/fairmotion/01.asf").read_bytes(), (SHARED_DATA / "edge/fairmotion/11.asf").read_bytes()]
+
+
+def _read_asf(path: Path, _scratch: Path):
+    from motion.formats.asfamc import read_asf
+
+    return read_asf(path)
+
+
+def _amc_seeds(_scratch: Path) -> list[bytes]:
+    return [_head(SHARED_DATA / "edge/fairmotion/11_01.amc", 300)]
+
+
+_ASF_CACHE: dict = {}
+
+
+def _read_amc(path: Path, _scratch: Path):
+    from motion.formats.asfamc import read_amc, read_asf
+
+    if "11" not in _ASF_CACHE:
+        _ASF_CACHE["11"] = read_asf(SHARED_DATA / "edge/fairmotion/11.asf")
+    return read_amc(path, _ASF_CACHE["11"])
+
+
+def _kinect_table_seeds(_scratch: Path) -> list[bytes]:
+    ucalgary = SHARED_DATA / "kinect/ucalgary_btlabs/sub7/Run1/subject7_Seq_1_Gen_M_GeometricPositions_N.csv"
+    skl = SHARED_DATA / "kinect/gaitkinect_ranbernstein/miky/guy_walk_45.skl"
+    return [_head(ucalgary, 90), _head(skl, 90)]
+
+
+def _kinect_text_seeds(_scratch: Path) -> list[bytes]:
+    return [_head(SHARED_DATA / "kinect/andersson_kinectgait/Person001/1.txt", 25 * 60)]
+
+
+def _kinect_json_seeds(scratch: Path) -> list[bytes]:
+    from motion.noise import kinect_capture, write_kinect_json
+    from motion.walker import generate_walker
+
+    path = scratch / "seed.json"
+    write_kinect_json(kinect_capture(generate_walker(3, duration_s=2.0), seed=1), path)
+    return [path.read_bytes()]
+
+
+def _read_kinect(path: Path, _scratch: Path):
+    from motion.formats.kinect import read_kinect
+
+    return read_kinect(path)
+
+
+def _motion_io_seeds(scratch: Path) -> list[bytes]:
+    return _bvh_seeds(scratch)[:2] + _kinect_table_seeds(scratch)[:1] + _amc_seeds(scratch)
+
+
+def _load_any(path: Path, scratch: Path):
+    """motion.io.load on a case under a mislabelled name too (content and extension disagree)."""
+    import motion.io
+
+    motion.io.load(path)
+    for suffix in (".bvh", ".amc", ".csv", ".json", ".txt"):
+        other = scratch / f"mislabelled{suffix}"
+        other.write_bytes(path.read_bytes())
+        try:
+            motion.io.load(other, asf=SHARED_DATA / "edge/fairmotion/11.asf" if suffix == ".amc" else None)
+        except Exception as err:  # noqa: BLE001 — re-raised unless it is the documented error
+            _reraise_unless_documented(err)
+
+
+def _responses_seeds(scratch: Path) -> list[bytes]:
+    from analysis.simulate import simulate_study
+
+    path = scratch / "responses.csv"
+    simulate_study(6, 2, seed=3, source="latent").to_csv(path)
+    return [path.read_bytes()]
+
+
+def _read_responses(path: Path, _scratch: Path):
+    from analysis.gaitweb import GaitWeb
+
+    return GaitWeb.from_responses_csv(path)
+
+
+def _participants_seeds(_scratch: Path) -> list[bytes]:
+    rows = ["code,gender,age,platform_id,avatar_height,avatar_skin,avatar_top",
+            "P01,female,31,PID-1,1.65,#c08060,#203060", "P02,male,45,PID-2,1.82,#8d5524,#a02020",
+            "P03,non-binary,,PID-3,,,", "P04,female,22,,1.70,#f1c27d,#20a040"]
+    return ["\n".join(rows).encode() + b"\n"]
+
+
+_PARTICIPANT_DB: dict = {}
+
+
+def _read_participants(path: Path, _scratch: Path):
+    """study.operations.import_participants into a throw-away SQLite study (rolled back after each case)."""
+    from sqlalchemy import create_engine
+    from sqlalchemy.orm import Session
+
+    from motion.errors import GaitwebError
+    from study import operations
+    from study.models import Base, Study
+
+    if not _PARTICIPANT_DB:
+        engine = create_engine("sqlite://")
+        Base.metadata.create_all(engine)
+        _PARTICIPANT_DB["engine"] = engine
+    try:
+        text = path.read_bytes().decode("utf-8-sig")
+    except UnicodeDecodeError:  # the web page and the CLI refuse non-UTF-8 before the import
+        raise GaitwebError(f"{path.name}: not UTF-8 text") from None
+    with Session(_PARTICIPANT_DB["engine"]) as s:
+        study = Study(name=f"fuzz-{len(_PARTICIPANT_DB)}")  # a fresh study per case (imports commit)
+        _PARTICIPANT_DB[study.name] = True
+        s.add(study)
+        s.commit()
+        operations.import_participants(s, study, text, path.name, base=path.parent)
+
+
+def _glb_seeds(_scratch: Path) -> list[bytes]:
+    return [(SHARED_DATA / "avatars/CesiumMan.glb").read_bytes()]
+
+
+def _read_glb(path: Path, _scratch: Path):
+    from renderer.gltf import load_glb
+
+    return load_glb(path)
+
+
+READERS: dict[str, Reader] = {r.name: r for r in (
+    Reader("bvh", ".bvh", _bvh_seeds, _read_bvh),
+    Reader("asf", ".asf", _asf_seeds, _read_asf),
+    Reader("amc", ".amc", _amc_seeds, _read_amc),
+    Reader("kinect-table", ".csv", _kinect_table_seeds, _read_kinect),
+    Reader("kinect-text", ".txt", _kinect_text_seeds, _read_kinect),
+    Reader("kinect-json", ".json", _kinect_json_seeds, _read_kinect),
+    Reader("motion.io", ".bvh", _motion_io_seeds, _load_any),
+    Reader("responses-csv", ".csv", _responses_seeds, _read_responses),
+    Reader("participants-csv", ".csv", _participants_seeds, _read_participants),
+    Reader("glb", ".glb", _glb_seeds, _read_glb, container="glb"),
+)}
+
+
+# ----------------------------------------------------------------------------- mutations
+def glb_split(data: bytes) -> tuple[bytes, bytes] | None:
+    """(JSON chunk, the rest after it) of a well-formed glb, else None."""
+    if len(data) < 20 or data[:4] != b"glTF":
+        return None
+    (length, kind) = struct.unpack_from("<II", data, 12)
+    if kind != 0x4E4F534A or 20 + length > len(data):
+        return None
+    return data[20:20 + length], data[20 + length:]
+
+
+def glb_join(json_chunk: bytes, rest: bytes) -> bytes:
+    """A glb with a new JSON chunk (padded to 4 bytes, lengths rewritten) and the original binary chunk."""
+    json_chunk += b" " * (-len(json_chunk) % 4)
+    body = struct.pack("<II", len(json_chunk), 0x4E4F534A) + json_chunk + rest
+    return struct.pack("<4sII", b"glTF", 2, 12 + len(body)) + body
+
+
+def mutations():
+    """A hypothesis strategy of mutation lists; apply with :func:`mutate`."""
+    from hypothesis import strategies as st
+
+    position = st.floats(0, 1)
+    op = st.one_of(
+        st.tuples(st.just("truncate"), position),
+        st.tuples(st.just("flip"), position, st.integers(0, 255)),
+        st.tuples(st.just("delete"), position, st.integers(1, 400)),
+        st.tuples(st.just("splice"), position, position, st.integers(1, 2000)),
+        st.tuples(st.just("repeat"), position, st.integers(1, 400), st.integers(2, 5000)),
+        st.tuples(st.just("number"), st.integers(0, 10_000), st.sampled_from(HUGE_NUMBERS)),
+        st.tuples(st.just("nest"), position, st.sampled_from(["{", "[", "(", "{\n", '{"a":']),
+                  st.integers(10, 100_000)),
+        st.tuples(st.just("insert"), position, st.binary(min_size=1, max_size=40)),
+    )
+    return st.lists(op, min_size=1, max_size=4)
+
+
+_INTEGER = re.compile(rb"(?<![\w.])-?\d+(?![\w.])")
+
+
+def _apply(data: bytes, step: tuple) -> bytes:
+    kind, *args = step
+    at = int(args[0] * len(data)) if kind != "number" else 0
+    if kind == "truncate":
+        return data[:at]
+    if kind == "flip":
+        return data[:at] + bytes([args[1]]) + data[at + 1:]
+    if kind == "delete":
+        return data[:at] + data[at + args[1]:]
+    if kind == "splice":
+        source = int(args[1] * len(data))
+        return data[:at] + data[source:source + args[2]] + data[at:]
+    if kind == "repeat":
+        chunk = data[at:at + args[1]]
+        return data[:at] + chunk * args[2] + data[at:]
+    if kind == "number":
+        numbers = list(_INTEGER.finditer(data))
+        if not numbers:
+            return data
+        hit = numbers[args[0] % len(numbers)]
+        return data[:hit.start()] + args[1].encode() + data[hit.end():]
+    if kind == "nest":
+        return data[:at] + args[1].encode() * args[2] + data[at:]
+    return data[:at] + args[1] + data[at:]  # insert
+
+
+def mutate(data: bytes, steps: list[tuple], container: str = "text") -> bytes:
+    """Apply mutation ``steps`` to a seed; inside a glb they change its JSON chunk (so the file still opens as
+    glb and the loader's checks are reached), except a raw byte flip or truncation of the whole file."""
+    parts = glb_split(data) if container == "glb" else None
+    for step in steps:
+        if parts is not None and step[0] not in ("truncate", "flip"):
+            parts = (_apply(parts[0], step), parts[1])
+        else:
+            data = glb_join(*parts) if parts is not None else data
+            parts = None
+            data = _apply(data, step)
+    data = glb_join(*parts) if parts is not None else data
+    return data[:MAX_CASE_BYTES]
+
+
+# ----------------------------------------------------------------------------- the fuzzing child
+class CaseTimeout(BaseException):
+    """A single case ran past CASE_TIMEOUT_S (raised by SIGALRM; BaseException so no reader swallows it)."""
+
+
+def _on_alarm(_signum, _frame) -> None:
+    raise CaseTimeout
+
+
+@contextmanager
+def time_limit(seconds: float) -> Iterator[None]:
+    """Raise :class:`CaseTimeout` in this (main) thread when the block runs past ``seconds``."""
+    previous = signal.signal(signal.SIGALRM, _on_alarm)
+    signal.setitimer(signal.ITIMER_REAL, seconds)
+    try:
+        yield
+    finally:
+        signal.setitimer(signal.ITIMER_REAL, 0)
+        signal.signal(signal.SIGALRM, previous)
+
+
+def _reraise_unless_documented(err: BaseException) -> None:
+    from motion.errors import GaitwebError
+
+    if not isinstance(err, GaitwebError):
+        raise err
+
+
+def fuzz_in_process(reader: Reader, cases: int, budget_s: float, seed: int, scratch: Path,
+                    case_timeout_s: float = CASE_TIMEOUT_S) -> dict:
+    """Fuzz ``reader`` here (call in a child with a memory limit): counts, and each failure with its case file."""
+    from hypothesis import HealthCheck, Phase, given, settings
+    from hypothesis import seed as hypothesis_seed
+    from hypothesis import strategies as st
+
+    from motion.errors import GaitwebError
+
+    scratch.mkdir(parents=True, exist_ok=True)
+    seeds = reader.seeds(scratch)
+    stats = {"reader": reader.name, "cases": 0, "refused": 0, "accepted": 0, "failures": [], "max_case_s": 0.0}
+    deadline = time.monotonic() + budget_s
+
+    def one(data: bytes) -> None:
+        case = scratch / f"case{reader.suffix}"
+        case.write_bytes(data)
+        started = time.monotonic()
+        try:
+            with time_limit(case_timeout_s):
+                reader.read(case, scratch)
+            stats["accepted"] += 1
+        except GaitwebError:
+            stats["refused"] += 1
+        except CaseTimeout:
+            stats["failures"].append(_failure(reader, data, scratch, f"no answer within {case_timeout_s:g} s"))
+        except MemoryError:
+            stats["failures"].append(_failure(reader, data, scratch, "MemoryError (unbounded allocation)"))
+        except Exception as err:  # noqa: BLE001 — an undocumented error is what this looks for
+            stats["failures"].append(_failure(reader, data, scratch, "".join(
+                traceback.format_exception_only(err)).strip(), traceback.format_exc(limit=-4)))
+        stats["cases"] += 1
+        stats["max_case_s"] = max(stats["max_case_s"], time.monotonic() - started)
+
+    for data in seeds:  # the seeds themselves must be read without an undocumented error
+        one(data)
+
+    @hypothesis_seed(seed)
+    @settings(max_examples=cases, deadline=None, database=None, phases=[Phase.generate],
+              suppress_health_check=list(HealthCheck))
+    @given(st.integers(0, len(seeds) - 1), mutations())
+    def fuzz(index: int, steps: list) -> None:
+        if time.monotonic() < deadline:
+            one(mutate(seeds[index], steps, reader.container))
+
+    fuzz()
+    return stats
+
+
+def _failure(reader: Reader, data: bytes, scratch: Path, error: str, trace: str = "") -> dict:
+    """Keep a failing case beside the results so it can be replayed."""
+    kept = scratch / "failures"
+    kept.mkdir(exist_ok=True)
+    path = kept / f"{reader.name}-{len(list(kept.iterdir())):03d}{reader.suffix}"
+    path.write_bytes(data)
+    return {"error": error, "case": str(path), "bytes": len(data), "trace": trace}
+
+
+def limit_memory() -> None:
+    """Cap this process's address space (``preexec_fn`` of a fuzzing child)."""
+    resource.setrlimit(resource.RLIMIT_AS, (MEMORY_LIMIT, MEMORY_LIMIT))
+
+
+def fuzz_reader(name: str, cases: int, budget_s: float, seed: int = 0, keep: Path | None = None) -> dict:
+    """Fuzz one reader in a child process (memory-limited, killed past its budget); the child's figures, with
+    a failure added when it died or overran."""
+    scratch = Path(tempfile.mkdtemp(prefix=f"gaitweb-fuzz-{name}-", dir=keep))
+    out = scratch / "result.json"
+    env = {**os.environ, "OPENBLAS_NUM_THREADS": "1", "OMP_NUM_THREADS": "1", "MKL_NUM_THREADS": "1",
+           "PYOPENGL_PLATFORM": os.environ.get("PYOPENGL_PLATFORM", "egl")}
+    command = [sys.executable, str(Path(__file__).resolve()), "fuzz", name, "--cases", str(cases),
+               "--budget", str(budget_s), "--seed", str(seed), "--scratch", str(scratch), "--out", str(out)]
+    startup_allowance = 60.0
+    try:
+        child = subprocess.run(command, cwd=ROOT, env=env, preexec_fn=limit_memory, capture_output=True,
+                               text=True, timeout=budget_s + CASE_TIMEOUT_S + startup_allowance)
+    except subprocess.TimeoutExpired:
+        return {"reader": name, "cases": 0, "refused": 0, "accepted": 0, "max_case_s": 0.0, "scratch": str(scratch),
+                "failures": [{"error": "the fuzzing child hung past its budget (a case not interruptible)",
+                              "case": str(scratch / f"case{READERS[name].suffix}"), "bytes": -1, "trace": ""}]}
+    if child.returncode != 0 or not out.is_file():
+        return {"reader": name, "cases": 0, "refused": 0, "accepted": 0, "max_case_s": 0.0, "scratch": str(scratch),
+                "failures": [{"error": f"the fuzzing child died (exit {child.returncode})",
+                              "case": str(scratch / f"case{READERS[name].suffix}"), "bytes": -1,
+                              "trace": child.stderr[-2000:]}]}
+    stats = json.loads(out.read_text())
+    stats["scratch"] = str(scratch)
+    return stats
+
+
+def _main() -> None:
+    parser = argparse.ArgumentParser(description="fuzz one gaitweb file reader in this process")
+    sub = parser.add_subparsers(dest="command", required=True)
+    fuzz = sub.add_parser("fuzz")
+    fuzz.add_argument("reader", choices=sorted(READERS))
+    fuzz.add_argument("--cases", type=int, default=200)
+    fuzz.add_argument("--budget", type=float, default=20.0)
+    fuzz.add_argument("--seed", type=int, default=0)
+    fuzz.add_argument("--scratch", type=Path)
+    fuzz.add_argument("--out", type=Path)
+    args = parser.parse_args()
+    sys.path.insert(0, str(ROOT))
+    scratch = args.scratch or Path(tempfile.mkdtemp(prefix=f"gaitweb-fuzz-{args.reader}-"))
+    stats = fuzz_in_process(READERS[args.reader], args.cases, args.budget, args.seed, scratch)
+    text = json.dumps(stats, indent=1)
+    if args.out:
+        args.out.write_text(text)
+    else:
+        print(text)
+
+
+if __name__ == "__main__":
+    _main()
