@@ -7,7 +7,8 @@ head joint at the head's centre), and adds the sensor's errors:
 * jitter: temporally correlated noise (first-order autoregressive, correlation time ``jitter_tau_s``) with
   standard deviation ``jitter_m``, 1.5 × larger on the distal joints and, in camera space, along depth;
 * inferred joints (tracking state 1): episodes on distal joints with 3 × the jitter and a bias that holds
-  for the episode, as when the sensor guesses an occluded hand or foot;
+  for the episode, as when the sensor guesses an occluded hand or foot; with a camera, also every limb
+  joint hidden behind the torso (the far arm and leg in a side view);
 * dropouts (state 0): episodes where a joint is not tracked and its position is frozen (``dropout="freeze"``,
   as exports usually write it) or missing (``dropout="nan"``);
 * with a ``camera``: positions in the sensor's camera space (+X to the sensor's left, +Y up, +Z out of the
@@ -50,6 +51,7 @@ KINECT_V2_JOINTS: tuple[tuple[str, str | None], ...] = (
 )
 _DISTAL = ("Wrist", "Hand", "Thumb", "Ankle", "Foot")
 KINECT_DEPTH_RANGE_M = (0.5, 4.5)
+OCCLUSION_DEPTH_M, OCCLUSION_WIDTH_M = 0.08, 0.15
 
 
 @dataclass(frozen=True)
@@ -210,6 +212,8 @@ def kinect_capture(motion: Motion, *, seed: int = 0, jitter_m: float = 0.02, dro
     # inferred episodes: distal joints (and knees/elbows at a third of the rate) with a bias held per episode
     weight = np.where(distal, 1.0, np.where([("Knee" in n or "Elbow" in n) for n in names], 1 / 3, 0.0))
     inferred = _episodes(rng, (frames, joints), weight * model.inferred_rate / fps, model.inferred_mean_s * fps)
+    if camera is not None:
+        inferred |= _occluded(points, names)
     bias = rng.normal(0.0, model.inferred_bias_m, (joints, 3))
     extra = 2.0 * model.jitter_m * _correlated_noise(rng, points.shape, fps, model.jitter_tau_s)
     points = np.where(inferred[..., None], points + bias[None] + extra, points)
@@ -236,6 +240,19 @@ def kinect_capture(motion: Motion, *, seed: int = 0, jitter_m: float = 0.02, dro
             "camera": None if camera is None else asdict(camera), "start_s": body.start / fps}
     return Motion(skeleton, fps, positions=points, tracking=tracking, format="kinect-v2",
                   source=f"kinect_capture({motion.source or 'motion'}, seed={seed})", meta=meta)
+
+
+def _occluded(points: np.ndarray, names: list[str]) -> np.ndarray:
+    """(F, J) limb joints hidden behind the torso as the sensor sees it (camera-space points): farther than
+    the torso by ``OCCLUSION_DEPTH_M``, within ``OCCLUSION_WIDTH_M`` of it across the image and between the
+    hips and the shoulders in height; the sensor infers those."""
+    torso = points[:, names.index("SpineMid")]
+    low, high = points[:, names.index("SpineBase"), 1], points[:, names.index("SpineShoulder"), 1]
+    behind = points[..., 2] - torso[:, None, 2] > OCCLUSION_DEPTH_M
+    across = np.abs(points[..., 0] - torso[:, None, 0]) < OCCLUSION_WIDTH_M
+    level = (points[..., 1] > np.minimum(low, high)[:, None] - 0.05) & (points[..., 1] < np.maximum(low, high)[:, None])
+    limbs = np.array([not n.startswith(("Spine", "Neck", "Head")) for n in names])
+    return behind & across & level & limbs[None, :]
 
 
 def _outside_view(points: np.ndarray) -> np.ndarray:
