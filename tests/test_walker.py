@@ -209,6 +209,10 @@ def test_camera_space_captures_read_back_into_the_walker_frame(walkers, tmp_path
     depth = side.joint("SpineBase")[:, 2]
     assert np.all((depth > 3.5) & (depth < 4.5))                  # 4 m to the side, walking across the view
     assert np.ptp(side.joint("SpineBase")[:, 0]) > 3.0
+    # the sensor stands at the walker's left: the right (far) shoulder hides behind the torso and is inferred
+    inferred = (side.tracking == 1).mean(axis=0)
+    names = side.skeleton.names
+    assert inferred[names.index("ShoulderRight")] > 0.8 > 0.2 > inferred[names.index("ShoulderLeft")]
     write_kinect_csv(side, tmp_path / "side.csv")
     (back,) = read_kinect(tmp_path / "side.csv")[:1]
     pelvis = back.pelvis_trajectory()
