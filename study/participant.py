@@ -8,6 +8,7 @@ is derived from the database alone, so they resume exactly where they stopped, f
 from __future__ import annotations
 
 from datetime import UTC, datetime
+from pathlib import Path
 
 from flask import (
     Blueprint,
@@ -20,7 +21,7 @@ from flask import (
     session,
     url_for,
 )
-from sqlalchemy import delete, select
+from sqlalchemy import delete, or_, select
 
 from . import db, jobs
 from .models import Participant, Response, ResponseAudit, Study, Trial, TrialEvent
@@ -167,13 +168,16 @@ def answered_questions(person: Participant) -> dict[int, dict[str, int]]:
 
 
 def first_unanswered(trials: list[Trial], answers: dict[int, dict[str, int]]) -> int | None:
-    """Position of the first trial with a question left, or None when all are answered."""
-    return next((t.position for t in trials if set(t.questions) - set(answers.get(t.id, {}))), None)
+    """Index of the first trial with a question left, or None when all are answered."""
+    return next((n for n, t in enumerate(trials) if set(t.questions) - set(answers.get(t.id, {}))), None)
 
 
 @participant.get("/trial")
 def trial():
-    """One trial page; ``?position=n`` revisits an earlier trial (changing an answer is audited)."""
+    """One trial page; ``?position=n`` revisits the n-th trial (from 0; changing an answer is audited).
+
+    Trials are counted in the participant's order as it stands (a withdrawn participant's pairs are gone).
+    """
     person = current()
     if next_step(person) != ".trial":
         return redirect(url_for(next_step(person)))
@@ -185,13 +189,13 @@ def trial():
     wanted = request.args.get("position", type=int)
     if wanted is not None and not 0 <= wanted < len(trials):
         abort(404)
-    position = resume if wanted is None or resume is not None and wanted > resume else wanted
-    if position is None:
+    index = resume if wanted is None or resume is not None and wanted > resume else wanted
+    if index is None:
         return render_template("participant/finish.html", n_trials=len(trials))
-    shown = trials[position]
-    return render_template("participant/trial.html", trial=shown, n_trials=len(trials),
+    shown = trials[index]
+    return render_template("participant/trial.html", trial=shown, index=index, n_trials=len(trials),
                            answers=answers.get(shown.id, {}), labels=LIKERT_LABELS, questions=QUESTION_TEXT,
-                           last=position == len(trials) - 1)
+                           last=index == len(trials) - 1)
 
 
 @participant.get("/video/<int:trial_id>")
@@ -239,14 +243,21 @@ def withdraw():
 
 
 def withdraw_participant(person: Participant) -> None:
-    """Delete a participant's answers, audit rows and events, and every answer about their gait
-    (the gait-web edges touching them); their walk is no longer used and the invitation stops working."""
+    """Delete everything of a participant's gait: their answers and trials, every trial and answer about
+    their gait (the gait-web edges touching them), the pair videos that showed it and their walk file;
+    the invitation stops working. What remains is the row saying that they withdrew."""
     s = db.session()
-    about_them = select(Trial.id).where(Trial.other_id == person.id)
+    doomed = select(Trial.id).where(or_(Trial.participant_id == person.id, Trial.other_id == person.id))
+    keys = set(s.scalars(select(Trial.video_key).where(Trial.id.in_(doomed), Trial.video_key.is_not(None))))
     for table in (Response, ResponseAudit, TrialEvent):
-        s.execute(delete(table).where(table.participant_id == person.id))
-        s.execute(delete(table).where(table.trial_id.in_(about_them)))
+        s.execute(delete(table).where(or_(table.participant_id == person.id, table.trial_id.in_(doomed))))
+    s.execute(delete(Trial).where(Trial.id.in_(doomed)))
+    still_shown = set(s.scalars(select(Trial.video_key).where(Trial.video_key.in_(keys))))
+    walk = Path(person.walk_path) if person.walk_path else None
     person.withdrawn_at = datetime.now(UTC)
-    person.token_hash = None
-    person.walk_path = None
+    person.token_hash = person.walk_path = person.walk_hash = person.walk_report = None
     s.commit()
+    for key in keys - still_shown:
+        jobs.video_path(current_app, key).unlink(missing_ok=True)
+    if walk is not None:
+        walk.unlink(missing_ok=True)

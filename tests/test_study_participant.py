@@ -3,11 +3,13 @@ instructions → trials → completion; idempotent saves, audit of changes, resu
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import pytest
 from sqlalchemy import func, select
 from study_support import build_study, csrf_of, enter, make_config
 
-from study import create_app, db, exports
+from study import create_app, db, exports, jobs
 from study.models import Participant, Response, ResponseAudit, Study, Trial
 
 
@@ -144,7 +146,14 @@ def test_withdrawal_deletes_answers_and_gaitweb_edges(app, study):
     assert answer(b, token_b, b_about_a, "q2", 6, "b-about-a").status_code == 200
     assert answer(b, token_b, b_about_c, "q2", 6, "b-about-c").status_code == 200
     assert count(app, Response) == 2 + 2 * 2 + 2
+    with app.app_context():
+        a_walk = db.session().scalar(select(Participant.walk_path).where(Participant.code == "A"))
+        a_videos = {t.video_key for t in trials_of(app, "A")} | {b_about_a.video_key}
     assert a.post("/p/withdraw", data={"csrf_token": token_a}).status_code == 200
+    assert ids["A"] not in {t.other_id for t in trials_of(app, "B")}  # B is no longer asked about A
+    assert "Video 1 of 3" in b.get("/p/trial?position=0").text
+    assert not any(jobs.video_path(app, key).exists() for key in a_videos) and not Path(a_walk).exists()
+    assert all(jobs.video_path(app, t.video_key).exists() for t in trials_of(app, "B"))
     with app.app_context():
         s = db.session()
         left = s.execute(select(Response.participant_id, Response.trial_id)).all()
