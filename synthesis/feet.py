@@ -26,6 +26,7 @@ from .cycle import normalize_quaternions
 HEIGHT_TOL = 0.03
 SPEED_TOL = 0.5
 FADE_S = 0.1
+SLIDE_FACTOR = 3.0
 MAX_PIN_OFFSET = 0.08  # m: larger corrections are not skate clean-up but a wrong contact; left alone
 SIDES = ("left", "right")
 
@@ -220,12 +221,28 @@ def stance_velocity_correction(motion: Motion, height_tol: float = HEIGHT_TOL,
     total = np.zeros((motion.n_frames, 3))
     count = np.zeros(motion.n_frames)
     for (_, _), j in foot_points(motion).items():
-        down = contact_mask(positions[:, j], motion.fps, height_tol, speed_tol)
+        down = contact_mask(positions[:, j], motion.fps, height_tol, SLIDE_FACTOR * speed_tol)
         total[down] -= velocity[down, j]
         count += down
     correction = np.where(count[:, None] > 0, total / np.maximum(count, 1)[:, None], 0.0)
     correction[:, 1] = 0.0
     return gaussian_filter1d(correction, sigma=FADE_S * motion.fps / 2, axis=0, mode="nearest")
+
+
+def on_floor(motion: Motion) -> Motion:
+    """The motion moved vertically so that its lowest foot point rests on the floor (y = 0): the 5th
+    percentile over frames of the per-frame lowest foot point is put at the height that point has above
+    the sole in the rest pose (0 for a toe joint at the sole)."""
+    points = list(foot_points(motion).values())
+    if not points:
+        return motion
+    lowest = motion.world_positions()[:, points, 1].min(axis=1)
+    rest = motion.skeleton.rest_positions()
+    ends = [rest[j, 1] + o[1] for j, o in motion.skeleton.end_sites.items() if j in points]
+    clearance = float(rest[points, 1].min() - min([rest[points, 1].min(), *ends]))
+    root = motion.root_positions.copy()
+    root[:, 1] += clearance - float(np.percentile(lowest, 5))
+    return motion.copy(root_positions=root)
 
 
 def plant_feet(motion: Motion, height_tol: float = HEIGHT_TOL, speed_tol: float = SPEED_TOL) -> Motion:

@@ -31,7 +31,7 @@ from motion.io import load, save_bvh
 from .blend import blend_arrays, inverse_distance_weights
 from .cycle import PhaseCycle
 from .database import GaitDatabase, descriptor_distances
-from .feet import foot_skate, plant_feet, stance_velocity_correction
+from .feet import foot_skate, on_floor, plant_feet, stance_velocity_correction
 from .proportions import adopt_skeleton, fit_to_capture
 
 OUTPUT_FPS = 60.0
@@ -182,12 +182,12 @@ def _tiled(rotations: np.ndarray, root: np.ndarray, stride: float, n_cycles: int
 
 
 def looped_motion(cycle: PhaseCycle, n_cycles: int, fps: float = OUTPUT_FPS) -> Motion:
-    """``n_cycles`` of a closed cycle with stance feet planted. First the root's horizontal travel is
+    """``n_cycles`` of a closed cycle with stance feet planted. The feet are put on the floor; then the root's horizontal travel is
     corrected so that the stance feet stop (integrated over the cycle, the lateral drift removed so the walk
     stays straight); then the residual is pinned by leg IK. Both are done on three copies of the cycle, so
     every contact interval is whole, and the middle copy is tiled, which keeps the seam closed."""
     per_cycle = cycle.frames_per_cycle(fps)
-    three = cycle.to_motion(3, fps)
+    three = on_floor(cycle.to_motion(3, fps))
     middle = slice(per_cycle, 2 * per_cycle + 1)
     step = stance_velocity_correction(three)[middle] / fps
     shift = np.concatenate([np.zeros((1, 3)), np.cumsum((step[1:] + step[:-1]) / 2, axis=0)])
