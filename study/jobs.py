@@ -25,6 +25,11 @@ STALE_AFTER = timedelta(seconds=60)
 STIMULI = "stimuli"
 
 
+def clip_cache(app: Flask) -> Path:
+    """The renderer's cache of single-view clips (a cache: deleting it only costs re-rendering)."""
+    return Path(app.config["VIDEO_FOLDER"]) / "clips"
+
+
 def video_path(app: Flask, key: str) -> Path:
     """Where the video with content key ``key`` lives."""
     return Path(app.config["VIDEO_FOLDER"]) / f"{key}.mp4"
@@ -84,7 +89,7 @@ def run(app: Flask, job_id: int) -> None:
         context = pipeline.RenderContext(
             walks={p.code: (p.walk_path, (p.walk_report or {}).get("asf")) for p in people.values() if p.walk_path},
             avatars={p.code: p.avatar for p in people.values()}, cycles_per_clip=study.cycles_per_clip,
-            clip_cache=str(Path(app.config["VIDEO_FOLDER"]) / "clips"))
+            clip_cache=str(clip_cache(app)))
         job.total, job.done = len(trials), 0
         s.commit()
         try:

@@ -7,6 +7,7 @@ is derived from the database alone, so they resume exactly where they stopped, f
 
 from __future__ import annotations
 
+import shutil
 from datetime import UTC, datetime
 from pathlib import Path
 
@@ -259,5 +260,6 @@ def withdraw_participant(person: Participant) -> None:
     s.commit()
     for key in keys - still_shown:
         jobs.video_path(current_app, key).unlink(missing_ok=True)
+    shutil.rmtree(jobs.clip_cache(current_app), ignore_errors=True)  # single clips of their gait, among others
     if walk is not None:
         walk.unlink(missing_ok=True)
