@@ -90,7 +90,8 @@ def lowpass(motion: Motion, cutoff_hz: float = 6.0, order: int = 4) -> Motion:
 
 def repair_bone_lengths(motion: Motion) -> Motion:
     """Position data with every bone set to its median length along the parent→child direction,
-    root outward (vectorized over frames); the skeleton's offsets get the same lengths.
+    root outward (vectorized over frames); the skeleton's offsets get the same lengths. A child sitting
+    exactly on its parent takes the bone's median direction; a missing (NaN) one stays missing.
 
     Rotational motions already have constant bones and are returned as an unchanged copy.
     """
@@ -109,6 +110,9 @@ def repair_bone_lengths(motion: Motion) -> Motion:
             continue
         median = float(np.median(length[valid]))
         direction = np.where(valid[:, None], bone / np.where(valid, length, 1.0)[:, None], np.nan)
+        degenerate = np.isfinite(length) & ~valid  # child on its parent: use the rest direction
+        rest_dir = np.median(bone[valid] / length[valid, None], axis=0)
+        direction[degenerate] = rest_dir / max(np.linalg.norm(rest_dir), 1e-12)
         fixed[:, j] = fixed[:, p] + median * direction
         rest = np.linalg.norm(offsets[j])
         if rest > 1e-12:

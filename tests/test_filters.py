@@ -94,6 +94,18 @@ def test_repair_bone_lengths_gives_constant_bones():
     assert np.allclose(pos[:, 0], m.positions[:, 0])  # root untouched
 
 
+def test_repair_bone_lengths_handles_missing_and_collapsed_joints():
+    m = chain(60)
+    pos = m.positions.copy()
+    pos[10, 2] = np.nan
+    pos[20, 2] = pos[20, 1]  # ankle collapsed onto the knee
+    fixed = repair_bone_lengths(m.copy(positions=pos))
+    assert np.isnan(fixed.positions[10, 2]).all()
+    shin = np.linalg.norm(fixed.positions[20, 2] - fixed.positions[20, 1])
+    assert shin == pytest.approx(np.nanmedian(np.linalg.norm(pos[:, 2] - pos[:, 1], axis=1)), rel=0.05)
+    assert fixed.positions[20, 2, 1] < fixed.positions[20, 1, 1]  # hangs down like the other frames
+
+
 def test_fill_gaps_fills_a_short_gap_and_leaves_a_long_one():
     m = chain(150, seed=3)
     clean = m.meta["clean"]
