@@ -138,7 +138,6 @@ class SkinnedAvatar(Avatar):
         self.joints, self.weights = joints, weights
         self.uv, self.texture, self.colour = uv, texture, colour
         self._identity = identity
-        self._pyrender_material = None
 
     def content_hash(self) -> str:
         return hashlib.sha256(f"glb-avatar:{self._identity}:{self.skeleton.content_hash()}".encode()).hexdigest()
@@ -185,24 +184,20 @@ class SkinnedAvatar(Avatar):
 
         return frame
 
-    def pyrender_mesh(self, pyrender, vertices: np.ndarray, normals: np.ndarray):
-        """A fresh pyrender mesh (pyrender ignores mutated positions) sharing one material and texture."""
-        if self._pyrender_material is None:
-            texture = None
-            if self.texture is not None and self.uv is not None:
-                texture = pyrender.Texture(source=self.texture, source_channels="RGB")
-            self._pyrender_material = pyrender.MetallicRoughnessMaterial(
-                metallicFactor=0.0, roughnessFactor=0.9, alphaMode="OPAQUE", baseColorTexture=texture,
-                baseColorFactor=[*self.colour, 1.0])
-        primitive = pyrender.Primitive(positions=vertices, normals=normals, indices=self.faces,
-                                       texcoord_0=self.uv if self.texture is not None else None,
-                                       material=self._pyrender_material)
-        return pyrender.Mesh([primitive])
+    def pyrender_material(self, pyrender):
+        """A fresh material (and texture) for one scene: a texture belongs to one GL context, and each
+        frame size has its own renderer and context."""
+        texture = None
+        if self.texture is not None and self.uv is not None:
+            texture = pyrender.Texture(source=self.texture, source_channels="RGB")
+        return pyrender.MetallicRoughnessMaterial(metallicFactor=0.0, roughnessFactor=0.9, alphaMode="OPAQUE",
+                                                  baseColorTexture=texture, baseColorFactor=[*self.colour, 1.0])
 
-    def __getstate__(self) -> dict:
-        state = dict(self.__dict__)
-        state["_pyrender_material"] = None  # GL objects do not cross processes
-        return state
+    def pyrender_mesh(self, pyrender, material, vertices: np.ndarray, normals: np.ndarray):
+        """A fresh pyrender mesh of one frame (pyrender ignores mutated positions) sharing ``material``."""
+        primitive = pyrender.Primitive(positions=vertices, normals=normals, indices=self.faces,
+                                       texcoord_0=self.uv if self.texture is not None else None, material=material)
+        return pyrender.Mesh([primitive])
 
     def __repr__(self) -> str:
         return (f"SkinnedAvatar({self.name!r}, {len(self.vertices)} vertices, {self.skeleton.n_joints} joints, "

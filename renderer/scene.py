@@ -232,6 +232,7 @@ class _PosedActor:
         else:
             self.part_nodes = []
             self.skin_frames = actor.avatar.deformed(self.transforms)
+            self.material = actor.avatar.pyrender_material(pyrender)
 
     def pose(self, frame: int) -> None:
         pose = np.eye(4)
@@ -243,7 +244,8 @@ class _PosedActor:
             return
         if self.skin_node is not None:  # pyrender ignores mutated positions: replace the primitive
             self.scene.remove_node(self.skin_node)
-        self.skin_node = self.scene.add(self.actor.avatar.pyrender_mesh(self.pyrender, *self.skin_frames(frame)))
+        mesh = self.actor.avatar.pyrender_mesh(self.pyrender, self.material, *self.skin_frames(frame))
+        self.skin_node = self.scene.add(mesh)
 
 
 def render_frames(actors: list[Actor], settings: RenderSettings) -> Iterator[np.ndarray]:

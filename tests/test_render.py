@@ -131,6 +131,9 @@ def test_glb_avatar_clip_renders_inside_the_frame(tmp_path, shared_data, walks):
     y = f * cam[..., 1] / -cam[..., 2]
     assert (cam[..., 2] < 0).all() and np.abs(x).max() < 0.95 and np.abs(y).max() < 0.95
     assert np.ptp(frames.astype(int), axis=0).mean() > 1.0  # and it moves
+    # another frame size is another renderer and GL context: the texture must be uploaded there too
+    other = render_clip(walks[0][:8], cesium, tmp_path / "small.mp4", RenderSettings(width=64, height=48, fps=12.0))
+    assert probe(other.path)["width"] == 64
 
 
 def test_crowd_shows_every_walker(tmp_path, walks):
