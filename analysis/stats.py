@@ -284,12 +284,17 @@ class OrdinalFit:
 
 
 def ordinal_predictors(answers: pd.DataFrame) -> tuple[pd.DataFrame, list[str]]:
-    """The design matrix: Q2 indicator, same gender of participant and reference, log response time.
+    """The design matrix: Q2 indicator, female reference, same gender of participant and reference, log
+    response time.
 
     Predictors that are missing for some answers or constant are left out (and named in the notes).
     """
     columns, notes = {}, []
     candidates = {"question_Q2": (answers["question"] == "Q2").astype(float)}
+    if "reference_gender" in answers.columns and answers["reference_gender"].notna().all():
+        candidates["reference_female"] = (answers["reference_gender"] == "female").astype(float)
+    else:
+        notes.append("reference_female left out: reference genders not known for every answer")
     if {"gender", "reference_gender"} <= set(answers.columns) and answers[["gender", "reference_gender"]].notna().all(
             axis=None):
         candidates["same_gender"] = (answers["gender"] == answers["reference_gender"]).astype(float)

@@ -123,7 +123,8 @@ def test_asymmetry_over_pairs_judged_both_ways():
 def test_ordinal_regression_fits_and_handles_degenerate_data():
     answers = simulate_study(40, 5, seed=3).web().answers()
     fit = ordinal_regression(answers)
-    assert fit.fitted and "question_Q2" in fit.terms and "log_response_time" in fit.terms
+    assert fit.fitted and {"question_Q2", "reference_female", "log_response_time"} <= set(fit.terms)
+    assert "same_gender left out: constant" in fit.note          # the simulated design pairs one gender only
     assert np.isfinite(fit.coefficients["p_value"]).all()
     assert np.all(np.diff(fit.thresholds) > 0)
     constant = answers.assign(recoded=4)
