@@ -182,9 +182,9 @@ def _tiled(rotations: np.ndarray, root: np.ndarray, stride: float, n_cycles: int
 
 
 def looped_motion(cycle: PhaseCycle, n_cycles: int, fps: float = OUTPUT_FPS) -> Motion:
-    """``n_cycles`` of a closed cycle with stance feet planted. The feet are put on the floor; then the root's horizontal travel is
-    corrected so that the stance feet stop (integrated over the cycle, the lateral drift removed so the walk
-    stays straight); then the residual is pinned by leg IK. Both are done on three copies of the cycle, so
+    """``n_cycles`` of a closed cycle with stance feet planted. The feet are put on the floor; the root's
+    horizontal travel is corrected so that the stance feet stop (integrated over the cycle, the lateral drift
+    removed so the walk stays straight); then the residual is pinned by leg IK. Both are done on three copies of the cycle, so
     every contact interval is whole, and the middle copy is tiled, which keeps the seam closed."""
     per_cycle = cycle.frames_per_cycle(fps)
     three = on_floor(cycle.to_motion(3, fps))
