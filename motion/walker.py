@@ -9,11 +9,10 @@ The root is then *solved*, not drawn. Its height comes from the supporting feet 
 heel or ball, on the floor; the swinging foot is let down so the pelvis sinks into double support) and is
 lowered where a planted leg could not reach; its horizontal velocity cancels the velocity of the feet in
 contact, weighted from the trailing to the leading foot over double support. A final pass re-solves both
-legs with analytic two-bone IK so that each stance foot stays exactly where it landed, on the floor, rolling
-onto its ball where the leg cannot reach (forefoot rocker), while swinging feet clear the floor. The hip
-flexion range is solved (secant iterations on one cycle) so that the legs realize ``stride_length_m``,
-which keeps ``speed = stride_length × cadence / 2`` true of the generated motion, not only of the
-parameters. Everything is vectorized over frames.
+legs with analytic two-bone IK so that each stance foot stays where it landed, on the floor, while swinging
+feet clear it. The hip flexion range is solved (secant iterations on one cycle) so that the legs realize
+``stride_length_m``, which keeps ``speed = stride_length × cadence / 2`` true of the generated motion, not
+only of the parameters. Everything is vectorized over frames.
 
 Conventions: metres, seconds, radians inside (parameters carry their unit in their name: ``_deg``, ``_m``,
 ``_hz``, ``_s``); walker frame +Z forward, Y up, +X to the walker's left, floor y = 0; the rest pose stands
@@ -291,9 +290,7 @@ def _rotations(params: WalkerParams, skeleton: Skeleton, phase_left: np.ndarray,
 _FEET = ("Left", "Right")
 _CONTACT_M = 0.002          # a foot point this close to the floor is in contact
 _SWING_CLEARANCE_M = 0.012  # least height of the swinging foot at mid-swing
-_KNEE_SOFTNESS_M = 0.003    # the pelvis rides this much below straight-leg height (a soft stance knee)
-_HEEL_RISE_FROM = 0.7       # share of stance after which an out-of-reach planted foot rolls onto its ball
-_HEEL_RISE_ALLOWANCE_M = 0.0  # how much higher the pelvis may ride than a late-stance foot's pre-IK pose
+_KNEE_SOFTNESS_M = 0.012    # the pelvis rides this much below straight-leg height (a soft stance knee)
 _MIN_KNEE_DEG = 4.0         # a planted leg never straightens beyond this knee flexion
 _RELEASE_S = 0.2            # after lift-off the stance correction fades out over this time
 
@@ -328,14 +325,11 @@ def _support_weights(leg_phase: np.ndarray, stance_fraction: float) -> np.ndarra
 
 
 def _height_slack(leg_phase: np.ndarray, stance_fraction: float) -> np.ndarray:
-    """How far (m) each foot may be above the floor in its pre-IK pose while the pelvis height is chosen
-    (F, 2): none in early stance; in late stance up to ``_HEEL_RISE_ALLOWANCE_M``, which the foot makes up
-    by rolling onto its ball (:func:`_raise_heels`); more through pre-swing, large in swing and shrinking to
-    none at the coming heel strike, so that the pelvis sinks smoothly into double support and the leading
-    leg lands nearly straight."""
+    """How far (m) each foot may float above the floor while the pelvis height is chosen (F, 2): none in
+    stance, growing through pre-swing, large in swing and shrinking to none at the coming heel strike,
+    so that the pelvis sinks smoothly into double support."""
     big, pre, terminal = 0.10, 0.10, 0.20
-    heel_rise = _HEEL_RISE_ALLOWANCE_M * _smoothstep((leg_phase / stance_fraction - _HEEL_RISE_FROM) / 0.2)
-    rising = heel_rise + big * ((leg_phase - (stance_fraction - pre)) / pre).clip(0.0, 1.0) ** 2
+    rising = big * ((leg_phase - (stance_fraction - pre)) / pre).clip(0.0, 1.0) ** 2
     falling = big * ((1.0 - leg_phase) / terminal).clip(0.0, 1.0) ** 2
     return np.where(leg_phase < stance_fraction, rising, np.minimum(big, falling))
 
@@ -375,9 +369,9 @@ def _foot_targets(params: WalkerParams, motion: Motion, leg_phase: np.ndarray) -
     hold = _smoothstep((params.stance_fraction - leg_phase) / 0.05) * stance
     shift = np.zeros((n, 2, 3))
     frames = np.arange(n)
-    # the foot's horizontal motion is cancelled through stance, easing in over the last 1 % of swing so
+    # the foot's horizontal motion is cancelled through stance, easing in over the last 5 % of swing so
     # that the heel lands without sliding
-    lock = np.where(stance, 1.0, _smoothstep((leg_phase - 0.99) / 0.01))
+    lock = np.where(stance, 1.0, _smoothstep((leg_phase - 0.95) / 0.05))
     for f in range(2):
         moving = velocity[:, f] * lock[:, f, None]
         moving[:, 1] = 0.0
@@ -399,84 +393,42 @@ def _runs(mask: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return edges[0::2], edges[1::2] - 1
 
 
-def _leg_reach(skeleton: Skeleton, side: str) -> float:
-    """Hip-to-ankle distance of a leg bent to ``_MIN_KNEE_DEG``, the most a planted leg may stretch."""
-    thigh = np.linalg.norm(skeleton.offsets[_J[f"{side}Leg"]])
-    shank = np.linalg.norm(skeleton.offsets[_J[f"{side}Foot"]])
-    return float(np.sqrt(thigh**2 + shank**2 + 2 * thigh * shank * np.cos(np.radians(_MIN_KNEE_DEG))))
-
-
 def _reach_deficit(params: WalkerParams, motion: Motion, leg_phase: np.ndarray) -> np.ndarray:
-    """How far (F,) the pelvis must come down so that both planted feet stay within reach (smoothed, never
-    below the need). Before mid-stance the ankle must be reachable; later the heel may rise (see
-    :func:`_raise_heels`), so only the ball must be, within the leg's reach plus the ball-to-ankle span."""
+    """How far (F,) the pelvis must come down so that both planted feet stay within reach of a leg
+    that keeps at least ``_MIN_KNEE_DEG`` of knee flexion (smoothed, never below the need)."""
     shift = _foot_targets(params, motion, leg_phase)
     pos = motion.world_positions()
+    sk = motion.skeleton
     need = np.zeros(motion.n_frames)
-    late = leg_phase > _HEEL_RISE_FROM * params.stance_fraction
     for f, side in enumerate(_FEET):
-        hip, ankle, ball = _J[f"{side}UpLeg"], _J[f"{side}Foot"], _J[f"{side}ToeBase"]
-        reach = _leg_reach(motion.skeleton, side)
-        span = np.linalg.norm(motion.skeleton.offsets[ball])
-        end = np.where(late[:, f, None], pos[:, ball], pos[:, ankle]) + shift[:, f] - pos[:, hip]
-        limit = np.where(late[:, f], reach + 0.7 * span, reach)
-        down = np.maximum(-end[:, 1], 1e-6)
-        fits_down = np.sqrt(np.maximum(limit**2 - np.linalg.norm(end[:, [0, 2]], axis=1) ** 2, 0.0))
+        hip, knee, ankle = (_J[f"{side}UpLeg"], _J[f"{side}Leg"], _J[f"{side}Foot"])
+        thigh, shank = np.linalg.norm(sk.offsets[knee]), np.linalg.norm(sk.offsets[ankle])
+        reach = np.sqrt(thigh**2 + shank**2 + 2 * thigh * shank * np.cos(np.radians(_MIN_KNEE_DEG)))
+        to_target = pos[:, ankle] + shift[:, f] - pos[:, hip]
+        down = np.maximum(-to_target[:, 1], 1e-6)
+        across = np.linalg.norm(to_target[:, [0, 2]], axis=1)
+        fits_down = np.sqrt(np.maximum(reach**2 - across**2, 0.0))
         need = np.maximum(need, np.where(leg_phase[:, f] < params.stance_fraction, down - fits_down, 0.0))
     window = max(1, int(round(0.15 * motion.fps)))
     return uniform_filter1d(maximum_filter1d(np.maximum(need, 0.0), window), window)
 
 
-def _raise_heels(params: WalkerParams, motion: Motion, leg_phase: np.ndarray, target: np.ndarray,
-                 foot_rotation: Rotation, side: str, f: int) -> tuple[np.ndarray, Rotation]:
-    """Forefoot rocker: where a planted foot after mid-stance is out of the leg's reach, pivot it about the
-    ball (heel up) just enough that the ankle comes within reach. Returns the ankle targets (F, 3) and the
-    feet's world rotations, both unchanged where the leg reaches."""
-    pos = motion.world_positions()
-    hip = pos[:, _J[f"{side}UpLeg"]]
-    ball = pos[:, _J[f"{side}ToeBase"]] + (target - pos[:, _J[f"{side}Foot"]])   # the ball moves with the foot
-    reach = _leg_reach(motion.skeleton, side)
-    late = (leg_phase[:, f] > _HEEL_RISE_FROM * params.stance_fraction) & (leg_phase[:, f] < params.stance_fraction)
-    rise = late & (np.linalg.norm(target - hip, axis=1) > reach)
-    if not rise.any():
-        return target, foot_rotation
-    axis = foot_rotation.apply(np.array([1.0, 0.0, 0.0]))                          # the foot's lateral axis
-    arm = target - ball                                                               # ball → ankle
-    along = np.sum(arm * axis, axis=1, keepdims=True) * axis
-    across, turned = arm - along, np.cross(axis, arm - along)
-    to_hip = hip - ball
-    k = np.sum(to_hip * along, axis=1)
-    a, b = np.sum(to_hip * across, axis=1), np.sum(to_hip * turned, axis=1)
-    c = (np.sum(to_hip**2, axis=1) + np.sum(arm**2, axis=1) - reach**2) / 2
-    phi, r = np.arctan2(b, a), np.maximum(np.hypot(a, b), 1e-12)
-    spread = np.arccos(np.clip((c - k) / r, -1.0, 1.0))
-    options = np.stack([phi - spread, phi + spread])
-    options = (options + np.pi) % (2 * np.pi) - np.pi
-    angle = np.where(rise, options[np.argmin(np.abs(options), axis=0), np.arange(len(phi))], 0.0)
-    pivot = Rotation.from_rotvec(axis * angle[:, None])
-    new_target = np.where(rise[:, None], ball + pivot.apply(arm), target)
-    return new_target, pivot * foot_rotation
-
-
 def _lock_feet(params: WalkerParams, motion: Motion, leg_phase: np.ndarray) -> np.ndarray:
-    """Local rotations with both legs re-solved (analytic two-bone IK) so that the feet are planted in
-    stance (orientation kept, or rolled onto the ball where the leg cannot reach) and clear the floor in
-    swing."""
+    """Local rotations with both legs re-solved (analytic two-bone IK, foot orientation kept) so that the
+    feet are planted in stance and clear the floor in swing."""
     rot = motion.rotations.copy()
     shift = _foot_targets(params, motion, leg_phase)
     pos, glob = motion.world_positions(), motion.global_rotation_matrices()
-    feet = {}
     for f, side in enumerate(_FEET):
         hip, knee, ankle = (_J[f"{side}UpLeg"], _J[f"{side}Leg"], _J[f"{side}Foot"])
-        target, feet[side] = _raise_heels(params, motion, leg_phase, pos[:, ankle] + shift[:, f],
-                                          Rotation.from_matrix(glob[:, ankle]), side, f)
-        hip_rot, knee_rot = _two_bone_ik(pos[:, hip], pos[:, knee], pos[:, ankle], target,
+        hip_rot, knee_rot = _two_bone_ik(pos[:, hip], pos[:, knee], pos[:, ankle], pos[:, ankle] + shift[:, f],
                                          Rotation.from_matrix(glob[:, hip]), Rotation.from_matrix(glob[:, knee]))
         rot[:, hip] = (Rotation.from_quat(rot[:, hip]) * hip_rot).as_quat()
         rot[:, knee] = (Rotation.from_quat(rot[:, knee]) * knee_rot).as_quat()
     new_glob = motion.copy(rotations=rot).global_rotation_matrices()
-    for side in _FEET:      # the foot's world orientation: ankle local = shank⁻¹ · foot
-        rot[:, _J[f"{side}Foot"]] = (Rotation.from_matrix(new_glob[:, _J[f"{side}Leg"]]).inv() * feet[side]).as_quat()
+    for side in _FEET:      # keep each foot's world orientation: ankle local = shank⁻¹ · old foot
+        knee, ankle = _J[f"{side}Leg"], _J[f"{side}Foot"]
+        rot[:, ankle] = (Rotation.from_matrix(new_glob[:, knee]).inv() * Rotation.from_matrix(glob[:, ankle])).as_quat()
     return rot
 
 
