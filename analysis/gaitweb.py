@@ -179,6 +179,7 @@ class GaitWeb:
         table, where = _read_csv(path)
         if {"raw_q1", "raw_q2"} & set(table.columns):
             return cls._from_edge_table(table, where, path)
+        table, where = _gait_pairs_only(table, where)
         return cls.from_answers(table, where, source=f"{path}:1", default_study=path.stem)
 
     @classmethod
@@ -366,6 +367,21 @@ class GaitWeb:
 
 
 # ---------------------------------------------------------------------- helpers
+def _gait_pairs_only(table: pd.DataFrame, where: list[str]) -> tuple[pd.DataFrame, list[str]]:
+    """The rows of a study's full tidy export that are gait-web edges: section-2 pairs (``kind`` "pair",
+    not 2AFC, catch or repeat trials) of included participants. Tables without these columns pass as
+    they are."""
+    keep = pd.Series(True, index=table.index)
+    if "kind" in table:
+        keep &= table["kind"].fillna("pair").str.lower().eq("pair")
+    for column in ("excluded", "reference_excluded"):
+        if column in table:
+            keep &= ~table[column].fillna("false").str.lower().isin(("true", "1", "yes"))
+    if keep.all():
+        return table, where
+    return table[keep].reset_index(drop=True), [w for w, k in zip(where, keep, strict=True) if k]
+
+
 def _read_csv(path: Path) -> tuple[pd.DataFrame, list[str]]:
     """All cells as stripped text (blank = None) and each row's "file:line"; the delimiter (, ; tab) is sniffed.
 

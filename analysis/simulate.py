@@ -209,6 +209,42 @@ def _answer_times(answers: pd.DataFrame, model: ParticipantModel) -> pd.Series:
     return stamps.dt.strftime("%Y-%m-%dT%H:%M:%S.%f") + "+00:00"
 
 
+def answer_trials(gaits: SimulatedGaits, judge: np.ndarray, reference: np.ndarray, own_left: np.ndarray, *,
+                  model: ParticipantModel | None = None, seed: int = 0,
+                  rng: np.random.Generator | None = None) -> pd.DataFrame:
+    """The simulated judges' raw screen answers (Q1, Q2: 1–7) and response times for trials where gait
+    ``judge[t]`` (their own) is shown against ``reference[t]``, own on the left where ``own_left[t]``.
+
+    Steps 3–6 of the model; each judge's sensitivity and side bias are drawn once per call. Used by
+    `simulate_study` and by anything that answers a real study's trials (e.g. ``gaitweb demo``).
+    """
+    model = model or ParticipantModel()
+    rng = rng if rng is not None else np.random.default_rng([seed, 2])
+    judge, reference = np.asarray(judge, dtype=int), np.asarray(reference, dtype=int)
+    own_left = np.asarray(own_left, dtype=bool)
+    n, trials = len(gaits.ids), len(judge)
+    pair_distances = np.concatenate([pdist(gaits.embedding[gaits.genders == g]) for g in np.unique(gaits.genders)])
+    scale = float(np.std(pair_distances))
+    threshold = float(np.quantile(pair_distances, model.threshold_quantile))
+    sensitivity = rng.lognormal(0.0, model.sensitivity_sd, n)
+    bias = rng.normal(model.side_bias, model.side_bias_sd, n)
+    distances = np.linalg.norm(gaits.embedding[judge] - gaits.embedding[reference], axis=1)
+    perceived = np.maximum(distances + rng.normal(0.0, model.distance_noise * scale, trials), 0.0)
+    eta_q2 = model.slope * sensitivity[judge] * (threshold - perceived) / scale
+    eta_q1 = model.q1_weight * eta_q2 + rng.normal(0.0, model.q1_noise, trials)
+    cuts = np.asarray(model.cutpoints, dtype=float)
+    columns: dict[str, np.ndarray] = {"distance": distances, "perceived_distance": perceived}
+    for question, eta in (("Q1", eta_q1), ("Q2", eta_q2)):
+        screen = np.where(own_left, eta, -eta) - bias[judge]
+        raw = _ordered_logit_draw(screen, cuts, rng.random(trials))
+        lapsed = rng.random(trials) < model.lapse
+        columns[question] = np.where(lapsed, rng.integers(1, 8, trials), raw)
+        columns[f"response_time_s_{question}"] = np.round(np.exp(
+            np.log(model.rt_median_s) - model.rt_speedup * np.abs(screen) + rng.normal(0.0, model.rt_sd_log, trials)), 3)
+        columns[f"latent_{question}"], columns[f"lapsed_{question}"] = eta, lapsed
+    return pd.DataFrame(columns)
+
+
 def simulate_study(n_participants: int = 25, gaits_per_gender: int = 5, seed: int = 0, *,
                    model: ParticipantModel | None = None, gaits: SimulatedGaits | None = None,
                    source: str = "walker", study: str = "simulated", motion_names: bool = True) -> SimulatedStudy:
@@ -234,32 +270,17 @@ def simulate_study(n_participants: int = 25, gaits_per_gender: int = 5, seed: in
     if not judges:
         raise GaitwebError("no participant has another gait of their gender to judge")
     judge, reference = np.array(judges), np.array(references)
-    pair_distances = np.concatenate([pdist(gaits.embedding[gaits.genders == g]) for g in np.unique(gaits.genders)])
-    scale = float(np.std(pair_distances))
-    threshold = float(np.quantile(pair_distances, model.threshold_quantile))
-    sensitivity = rng.lognormal(0.0, model.sensitivity_sd, n)
-    bias = rng.normal(model.side_bias, model.side_bias_sd, n)
-    trials = len(judge)
-    trial_distances = np.linalg.norm(gaits.embedding[judge] - gaits.embedding[reference], axis=1)
-    perceived = np.maximum(trial_distances + rng.normal(0.0, model.distance_noise * scale, trials), 0.0)
-    eta_q2 = model.slope * sensitivity[judge] * (threshold - perceived) / scale
-    eta_q1 = model.q1_weight * eta_q2 + rng.normal(0.0, model.q1_noise, trials)
-    own_left = rng.random(trials) < 0.5
-    cuts = np.asarray(model.cutpoints, dtype=float)
+    own_left = rng.random(len(judge)) < 0.5
+    screens = answer_trials(gaits, judge, reference, own_left, model=model, rng=rng)
     frames = []
-    for question, eta in (("Q1", eta_q1), ("Q2", eta_q2)):
-        screen = np.where(own_left, eta, -eta) - bias[judge]
-        raw = _ordered_logit_draw(screen, cuts, rng.random(trials))
-        lapsed = rng.random(trials) < model.lapse
-        raw = np.where(lapsed, rng.integers(1, 8, trials), raw)
-        times = np.exp(np.log(model.rt_median_s) - model.rt_speedup * np.abs(screen)
-                       + rng.normal(0.0, model.rt_sd_log, trials))
+    for question in ("Q1", "Q2"):
         frames.append(pd.DataFrame({
             "participant": np.asarray(gaits.ids)[judge], "reference": np.asarray(gaits.ids)[reference],
-            "study": study, "question": question, "response": raw, "own_side": np.where(own_left, "left", "right"),
+            "study": study, "question": question, "response": screens[question],
+            "own_side": np.where(own_left, "left", "right"),
             "gender": gaits.genders[judge], "reference_gender": gaits.genders[reference],
-            "response_time_s": np.round(times, 3), "trial": np.arange(trials),
-            "_latent": eta, "_lapsed": lapsed}))
+            "response_time_s": screens[f"response_time_s_{question}"], "trial": np.arange(len(judge)),
+            "_latent": screens[f"latent_{question}"], "_lapsed": screens[f"lapsed_{question}"]}))
     answers = pd.concat(frames, ignore_index=True).sort_values(["participant", "trial", "question"], kind="stable")
     answers["trial"] = answers.groupby("participant")["trial"].rank(method="dense").astype(int)
     answers["answered_at"] = _answer_times(answers, model)
@@ -268,8 +289,8 @@ def simulate_study(n_participants: int = 25, gaits_per_gender: int = 5, seed: in
         answers["reference_motion"] = answers["reference"] + ".bvh"
     truth = answers[["participant", "reference", "question", "_latent", "_lapsed"]].rename(
         columns={"_latent": "latent", "_lapsed": "lapsed"}).reset_index(drop=True)
-    truth["distance"] = np.tile(trial_distances, 2)[answers.index]
-    truth["perceived_distance"] = np.tile(perceived, 2)[answers.index]
+    truth["distance"] = np.tile(screens["distance"], 2)[answers.index]
+    truth["perceived_distance"] = np.tile(screens["perceived_distance"], 2)[answers.index]
     answers = answers.drop(columns=["_latent", "_lapsed"]).reset_index(drop=True)
     return SimulatedStudy(answers, truth, gaits, model)
 

@@ -196,3 +196,14 @@ def test_a_given_recoded_column_must_agree(tmp_path):
     bad = write_csv(tmp_path / "bad.csv", ["A,B,Q2,3,right,5", "B,A,Q2,3,right,3"], header)
     with pytest.raises(ResponsesError, match=r"bad\.csv:3: column 'recoded' '3' disagrees with response 3"):
         GaitWeb.read(bad)
+
+
+def test_a_study_export_keeps_only_gait_pairs_of_included_participants(tmp_path):
+    header = "participant,reference,question,response,own_side,kind,excluded,reference_excluded"
+    rows = ["P1,generic,choice,1,left,2afc,False,False",      # section 1: not an edge
+            "P1,P1,Q2,4,left,catch,False,False",              # catch trial: same gait twice
+            "P1,P2,Q2,2,left,pair,False,False",
+            "P1,P3,Q2,6,left,pair,False,True",                # the reference was excluded
+            "P3,P1,Q2,6,left,pair,True,False"]                # the judge was excluded
+    web = GaitWeb.from_responses_csv(write_csv(tmp_path / "export.csv", rows, header))
+    assert web.labelled_pairs() == [("P1", "P2", 1)]

@@ -8,7 +8,7 @@ import pytest
 
 from analysis.gaitweb import REQUIRED_COLUMNS, GaitWeb
 from analysis.recode import recode_series
-from analysis.simulate import ParticipantModel, make_gaits, power_curve, simulate_study
+from analysis.simulate import ParticipantModel, answer_trials, make_gaits, power_curve, simulate_study
 from motion.errors import GaitwebError
 
 
@@ -119,3 +119,21 @@ def test_power_curve_runs_grouped_cross_validation():
     assert curve["test_pairs_per_trial"].iloc[1] > curve["test_pairs_per_trial"].iloc[0]
     unreachable = power_curve([16], features="params", n_repeats=1, n_boot=20, target_f1=1.01)
     assert unreachable["power"].tolist() == [0.0] and np.isnan(unreachable["f1_macro_sd"]).all()
+
+
+def test_answer_trials_follow_distance_and_side():
+    gaits = make_gaits(40, seed=3, source="latent")
+    rng = np.random.default_rng(0)
+    judge = rng.integers(0, 40, 4000)
+    reference = (judge + rng.integers(1, 40, 4000)) % 40
+    own_left = rng.random(4000) < 0.5
+    quiet = ParticipantModel(lapse=0.0, side_bias=0.0, side_bias_sd=0.0)
+    screens = answer_trials(gaits, judge, reference, own_left, model=quiet, seed=1)
+    assert set(np.unique(screens["Q2"])) <= set(range(1, 8))
+    recoded = recode_series(pd.Series(screens["Q2"]), pd.Series(np.where(own_left, "left", "right")))
+    near = screens["distance"] < np.quantile(screens["distance"], 0.25)
+    far = screens["distance"] > np.quantile(screens["distance"], 0.75)
+    # near gaits are accepted as one's own (high recoded values), far ones rejected
+    assert recoded[near].mean() > recoded[far].mean() + 1.0
+    # without side bias the raw screen value mirrors with the side of the own gait
+    assert abs(recoded[own_left].mean() - recoded[~own_left].mean()) < 0.3
