@@ -30,7 +30,8 @@ def _units(value: str | None) -> str | None:
 
 def describe_file(path: str | Path, *, asf: str | None = None, units: str | None = None) -> dict:
     """Everything ``motion info`` reports about one file, as JSON-ready data. A Kinect recording split by
-    time gaps is described segment by segment: cycles carry their ``segment``, frames are summed."""
+    time gaps is described segment by segment: frames are summed, every cycle carries its ``segment``, its
+    frames (and event times) count within that segment and its ``start_s`` from the recording's start."""
     segments = load_segments(path, asf=asf, units=_units(units))
     first = segments[0]
     sk = first.skeleton
