@@ -58,17 +58,19 @@ def test_participant_completes_the_survey_in_chromium(browser, served):
                            completion_code="THANKS-42")
     wait = WebDriverWait(browser, 20)
     browser.get(links["A"].replace("http://localhost", base))
-    wait.until(ec.element_to_be_clickable((By.ID, "agree"))).click()
-    assert browser.current_url == f"{base}/p/demographics"  # the token left the address bar
-    browser.find_element(By.CSS_SELECTOR, 'input[name="gender"][value="female"]').click()
+    agree = wait.until(ec.element_to_be_clickable((By.ID, "agree")))
+    assert browser.current_url == f"{base}/p/consent"  # the token left the address bar
+    agree.click()
+    wait.until(ec.url_to_be(f"{base}/p/demographics"))
+    wait.until(ec.element_to_be_clickable((By.CSS_SELECTOR, 'input[name="gender"][value="female"]'))).click()
     browser.find_element(By.ID, "age").send_keys("29")
     browser.find_element(By.ID, "continue").click()
     wait.until(ec.element_to_be_clickable((By.ID, "start"))).click()
 
     chosen: dict[tuple[int, str], int] = {}
     for position in range(4):
-        trial = wait.until(ec.presence_of_element_located((By.ID, "trial")))
-        assert f"Video {position + 1} of 4" in browser.find_element(By.ID, "progress-text").text
+        wait.until(ec.text_to_be_present_in_element((By.ID, "progress-text"), f"Video {position + 1} of 4"))
+        trial = browser.find_element(By.ID, "trial")
         questions = trial.get_attribute("data-questions").split(",")
         first = browser.find_element(By.CSS_SELECTOR, f'fieldset[data-question="{questions[0]}"]')
         assert first.get_attribute("disabled") is not None  # closed until the video has played through
