@@ -8,7 +8,6 @@ from __future__ import annotations
 
 import numpy as np
 from scipy.interpolate import PchipInterpolator
-from scipy.signal import butter, sosfiltfilt
 
 from .errors import GaitwebError
 from .motion import INFERRED, NOT_TRACKED, Motion
@@ -43,6 +42,8 @@ def _interpolate_nans(columns: np.ndarray) -> np.ndarray:
 
 def _lowpass_columns(columns: np.ndarray, sos: np.ndarray) -> np.ndarray:
     """Zero-phase filtering of (F, K) along frames; NaNs are bridged for the filter and put back."""
+    from scipy.signal import sosfiltfilt  # see lowpass
+
     nan = np.isnan(columns)
     default_padlen = 3 * (2 * len(sos) + 1 - min((sos[:, 2] == 0).sum(), (sos[:, 5] == 0).sum()))
     padlen = min(default_padlen, len(columns) - 1)
@@ -70,6 +71,10 @@ def lowpass(motion: Motion, cutoff_hz: float = 6.0, order: int = 4) -> Motion:
         result = motion.copy()
         result.warnings.append(f"low-pass skipped: {motion.n_frames} frames are too few to filter")
         return result
+    # scipy.signal is imported here, not at the top: it pulls in scipy.stats (about a second of import)
+    # and the file readers that use this module's gap filling never low-pass.
+    from scipy.signal import butter
+
     sos = butter(order, cutoff_hz, btype="low", fs=motion.fps, output="sos")
     meta = _record(motion, f"lowpass {cutoff_hz:g} Hz order {order}")
     F = motion.n_frames
