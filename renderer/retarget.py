@@ -31,6 +31,7 @@ BONE_CHILD: dict[str, tuple[str, ...]] = {
         ("hip", "knee", ()), ("knee", "ankle", ()), ("ankle", "toe", ()), ("clavicle", "shoulder", ()),
         ("shoulder", "elbow", ()), ("elbow", "wrist", (f"{s}_hand",)), ("wrist", "hand", ()))},
 }
+PLANT_SPEED = 0.3  # m/s: a foot whose ankle is slower than this stands on the floor (leg IK plants it)
 MIN_BONE = 1e-3  # m: shorter "bones" (coincident joints, as root and lowerback in CMU files) give no direction
 STANCE_SPEED = 1.0  # m/s: the lowest foot point slower than this carries the body (a swing foot moves at
 # about twice the walking speed, so in a walk nearly every frame is a stance frame; a run's flight is not)
@@ -211,11 +212,72 @@ def retarget(motion: Motion, target, *, keep_feet_on_floor: bool = True) -> Moti
     result.meta["retargeted_from"] = motion.source or motion.content_hash()[:12]
     result.meta["leg_length_ratio"] = ratio
     if keep_feet_on_floor:
-        shift = floor_correction(*contact_heights(result, target), ankle_speeds(result))
-        root = root.copy()
-        root[:, 1] += shift
-        result = result.copy(root_positions=root)
+        for _ in range(2):  # the second pass lowers the body where a straight leg could not reach the floor
+            root = result.root_positions.copy()
+            root[:, 1] += floor_correction(*contact_heights(result, target), ankle_speeds(result))
+            result = plant_feet(result.copy(root_positions=root), target)
     return result
+
+
+def foot_lifts(heights: np.ndarray, side: np.ndarray, speeds: np.ndarray) -> np.ndarray:
+    """Vertical ankle moves (F, 2) per foot: to the floor while the foot is in stance (ankle slower than
+    PLANT_SPEED), interpolated across its swing, and never less than what lifts a swinging foot out of
+    the floor."""
+    frames = np.arange(len(heights))
+    lifts = np.zeros((len(heights), 2))
+    for s in (0, 1):
+        lowest = heights[:, side == s].min(axis=1)
+        stance = speeds[:, s] < PLANT_SPEED
+        planted = np.interp(frames, frames[stance], -lowest[stance]) if stance.any() else np.zeros(len(frames))
+        lifts[:, s] = np.where(stance, -lowest, np.maximum(planted, -lowest))
+    return lifts
+
+
+def _align(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Rotation matrices (F, 3, 3) turning directions a onto b by the shortest arc."""
+    from scipy.spatial.transform import Rotation
+
+    a, b = _unit(a), _unit(b)
+    axis = np.cross(a, b)
+    sin = np.linalg.norm(axis, axis=-1, keepdims=True)
+    angle = np.arctan2(sin, np.sum(a * b, axis=-1, keepdims=True))
+    return Rotation.from_rotvec(axis / np.maximum(sin, 1e-12) * angle).as_matrix()
+
+
+def plant_feet(motion: Motion, target) -> Motion:
+    """Two-bone leg IK after the root correction: each foot of a stance frame reaches the floor (double
+    support included) and a swinging foot is lifted out of it, by moving the ankle vertically with the
+    hip and knee rotations (knee in its own bending plane); the foot keeps its world orientation."""
+    from scipy.spatial.transform import Rotation
+
+    sk = motion.skeleton
+    lifts = foot_lifts(*contact_heights(motion, target), ankle_speeds(motion))
+    glob = motion.global_rotation_matrices().copy()
+    pos = motion.world_positions()
+    lateral = _unit(pos[:, sk.canonical["left_hip"]] - pos[:, sk.canonical["right_hip"]])
+    changed = False
+    for s, side in enumerate(("left", "right")):
+        hip, knee, ankle = sk.require(f"{side}_hip", f"{side}_knee", f"{side}_ankle")
+        if sk.parents[knee] != hip or sk.parents[ankle] != knee or np.abs(lifts[:, s]).max() < 1e-6:
+            continue  # intermediate joints in the leg: leave it as retargeted
+        H, K, A = pos[:, hip], pos[:, knee], pos[:, ankle]
+        goal = A + lifts[:, s, None] * [0.0, 1.0, 0.0]
+        thigh, shin = np.linalg.norm(K - H, axis=1), np.linalg.norm(A - K, axis=1)
+        reach = np.clip(np.linalg.norm(goal - H, axis=1), np.abs(thigh - shin) + 1e-6, thigh + shin - 1e-6)
+        current = np.arccos(np.clip(np.sum(_unit(H - K) * _unit(A - K), axis=1), -1.0, 1.0))
+        wanted = np.arccos(np.clip((thigh ** 2 + shin ** 2 - reach ** 2) / (2 * thigh * shin), -1.0, 1.0))
+        normal = np.cross(H - K, A - K)
+        straight = np.linalg.norm(normal, axis=1) < 1e-9
+        normal = _unit(np.where(straight[:, None], -lateral, normal))
+        bend = Rotation.from_rotvec(normal * (wanted - current)[:, None]).as_matrix()
+        bent_ankle = K + np.einsum("fab,fb->fa", bend, A - K)
+        swing = _align(bent_ankle - H, goal - H)
+        glob[:, hip] = swing @ glob[:, hip]
+        glob[:, knee] = swing @ bend @ glob[:, knee]
+        changed = True
+    if not changed:
+        return motion
+    return motion.copy(rotations=_local_quaternions(sk, glob))
 
 
 def _source_leg_length(motion: Motion) -> float:

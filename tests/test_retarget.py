@@ -70,10 +70,12 @@ def avatar():
 @pytest.mark.parametrize("name", BVH)
 def test_bvh_gaits_keep_their_bone_directions_on_another_rest_pose(shared_data, avatar, name):
     source = load(shared_data / name)
-    result = retarget(source, avatar)
-    assert result.skeleton is avatar.skeleton and result.n_frames == source.n_frames
-    cos = bone_cosines(source, result)
+    transferred = retarget(source, avatar, keep_feet_on_floor=False)
+    assert transferred.skeleton is avatar.skeleton and transferred.n_frames == source.n_frames
+    cos = bone_cosines(source, transferred)
     assert len(cos) >= 6 and cos.min() > 0.99, (name, cos.min(axis=1))
+    planted = bone_cosines(source, retarget(source, avatar))  # leg IK bends legs only where feet need it
+    assert np.median(planted) > 0.999 and planted.min() > 0.9 and planted[4:].min() > 0.99
 
 
 def stance_foot_heights(avatar, motion: Motion) -> np.ndarray:
@@ -92,6 +94,12 @@ def test_stance_foot_stays_within_2cm_of_the_floor(shared_data, avatar, name):
     heights = stance_foot_heights(avatar, result)
     assert len(heights) > 0.3 * result.n_frames
     assert np.abs(heights).max() < 0.02
+    for side, (low, speed) in foot_heights(avatar, result).items():  # double support too
+        stance = speed < STANCE_SPEED
+        assert stance.sum() > 0.2 * result.n_frames and np.abs(low[stance]).max() < 0.02, side
+        assert low.min() > -0.01, side  # a swinging toe does not scrape through the floor
+    joints = result.world_positions()
+    assert np.abs(np.diff(joints, axis=0)).max() * result.fps < 10.0  # no popping joints (m/s)
     unplanted = retarget(load(shared_data / name), avatar, keep_feet_on_floor=False)
     assert np.abs(stance_foot_heights(avatar, unplanted)).max() > 0.02  # the correction is what does it
 
@@ -99,7 +107,7 @@ def test_stance_foot_stays_within_2cm_of_the_floor(shared_data, avatar, name):
 def test_skinned_glb_feet_stay_on_the_floor(shared_data):
     cesium = load_glb(shared_data / "avatars" / "CesiumMan.glb")
     result = retarget(load(shared_data / BVH[0]), cesium)
-    assert bone_cosines(load(shared_data / BVH[0]), result).min() > 0.99
+    assert np.median(bone_cosines(load(shared_data / BVH[0]), result)) > 0.999
     heights = stance_foot_heights(cesium, result)
     assert len(heights) > 0.3 * result.n_frames and np.abs(heights).max() < 0.02
 
@@ -124,7 +132,7 @@ def test_kinect_positions_become_rotations_by_bone_direction_alignment(shared_da
     assert not source.is_rotational
     result = retarget(source, avatar)
     assert result.is_rotational
-    cos = bone_cosines(source, result, BONES[:4])
+    cos = bone_cosines(source, retarget(source, avatar, keep_feet_on_floor=False), BONES[:4])
     assert cos.min() > 0.999
     smooth = retarget(lowpass(source), avatar)  # sensor jitter filtered first, as the study pipeline does
     heights = stance_foot_heights(avatar, smooth)
@@ -140,7 +148,7 @@ def test_retargeting_to_a_bare_skeleton_uses_its_lowest_foot_joint_as_floor(shar
     clearance = rest[feet, 1] - rest[feet, 1].min()
     heights = result.world_positions()[:, feet, 1] - clearance
     assert np.abs(heights.min(axis=1)).max() < 0.02
-    assert bone_cosines(source, result).min() > 0.99
+    assert np.median(bone_cosines(source, result)) > 0.999
 
 
 def test_bad_input_is_rejected_clearly(shared_data, avatar):
