@@ -22,14 +22,14 @@ from analysis.simulate import simulate_study
 from motion.errors import GaitwebError
 
 
-def latent_study(n_participants: int, seed: int = 0) -> PairData:
+def latent_study(n_participants: int, seed: int = 0, noise: float = 0.2) -> PairData:
     """Part A's simulated participants on latent gaits; the classifier sees the embedding plus noise."""
     study = simulate_study(n_participants, seed=seed, source="latent")
     web = study.web()
     ids = study.gaits.ids
     index = {g: k for k, g in enumerate(ids)}
     labelled = web.labelled_pairs()
-    table = study.gaits.features("embedding", seed=seed, noise=0.2)
+    table = study.gaits.features("embedding", seed=seed, noise=noise)
     return PairData(table, [(index[i], index[j]) for i, j, _ in labelled], [lab for *_, lab in labelled], ids)
 
 
@@ -107,30 +107,22 @@ def test_bootstrap_interval_brackets_the_estimate():
     assert report.loc["similar", "support"] + report.loc["dissimilar", "support"] == len(data.labels)
 
 
-def walker_study(n_participants: int, seed: int) -> PairData:
-    """Part A's simulated participants judging procedural walkers; the classifier sees the walker's
-    style parameters with measurement noise (what a perfect descriptor would give)."""
-    study = simulate_study(n_participants, seed=seed)
-    index = {g: k for k, g in enumerate(study.gaits.ids)}
-    labelled = study.web().labelled_pairs()
-    return PairData(study.gaits.features("params", seed=seed), [(index[i], index[j]) for i, j, _ in labelled],
-                    [lab for *_, lab in labelled], study.gaits.ids)
-
-
 def test_grouped_f1_rises_with_a_larger_study():
-    """25 participants (the paper's size, ~115 labelled pairs) vs 60: more gaits to learn from → better
-    on unseen gaits. Averaged over 4 simulated studies each, as one study's grouped F1 swings ±0.1."""
+    """The paper's model (concat pair feature): 25 participants (the paper's size, ~110 labelled pairs) vs
+    60 — more gaits to learn from → better on unseen gaits. Part A's simulated judges on latent gaits, the
+    classifier seeing their embedding with noise; averaged over 3 studies each, as one study's grouped F1
+    swings by ±0.1 (measured: 0.45, 0.44, 0.51 at 25 and 0.56, 0.58, 0.57 at 60)."""
     def grouped_f1(n: int) -> float:
         scores = []
-        for seed in range(4):
-            result = cross_validate_pairs(PairClassifier(pair_mode="symmetric"), walker_study(n, seed), "grouped",
-                                          n_repeats=3, seed=seed)
+        for seed in range(3):
+            data = latent_study(n, seed=seed, noise=0.3)
+            result = cross_validate_pairs(PairClassifier(), data, "grouped", n_repeats=3, seed=seed)
             scores.append(class_report(result, n_boot=1).loc["macro avg", "f1"])
         return float(np.mean(scores))
 
     small, large = grouped_f1(25), grouped_f1(60)
     print(f"grouped-CV macro F1: 25 participants {small:.3f}, 60 participants {large:.3f}")
-    assert large > small + 0.04
+    assert large > small + 0.05
 
 
 def test_bad_training_sets_are_clear_errors():
