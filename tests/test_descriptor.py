@@ -245,3 +245,19 @@ def test_robust_features_are_size_free_and_count_both_feet():
     big = walk.copy(skeleton=walk.skeleton.scaled(1.3), root_positions=walk.root_positions * 1.3)
     np.testing.assert_allclose(robust_features(big, cycles=left, cutoff_hz=0)[-8:-4],
                                robust_features(walk, cycles=left, cutoff_hz=0)[-8:-4], rtol=1e-9)
+
+
+def test_detected_cycles_keep_the_invariances_on_a_walker():
+    """With the motion core's event detection (not given cycles): a walker cut later, turned and moved
+    gives the same numbers, and its mirror image (right foot as reference) swaps left and right."""
+    walk = generate_walker(11, duration_s=8.0)
+    d = describe(walk)
+    moved = walk[13:].transformed(Rotation.from_euler("y", -1.2), np.array([2.0, 0.0, 5.0]))
+    m = describe(moved)
+    linear = [i for i in range(24) if i not in PHASE_COLUMNS]
+    np.testing.assert_allclose(m[linear], d[linear], atol=0.02)
+    assert np.all(np.abs(wrap_angle(m[PHASE_COLUMNS] - d[PHASE_COLUMNS])) < 0.05)
+    mirrored = describe(walk.mirrored(), foot="right")
+    swap = np.r_[3:6, 0:3, 9:12, 6:9, 12:24]
+    np.testing.assert_allclose(mirrored[linear], d[swap][linear], atol=0.02)
+    assert np.all(np.abs(wrap_angle(mirrored[PHASE_COLUMNS] - d[swap][PHASE_COLUMNS])) < 0.05)
