@@ -93,7 +93,7 @@ def _infer_column(values: pd.Series) -> pd.Series:
     if pd.to_numeric(present, errors="coerce").isna().any():
         return values
     convert = int if present.str.fullmatch(r"[+-]?\d+").all() else float
-    return values.map(lambda v: None if v is None else convert(v))
+    return values.map(lambda v: None if _blank(v) else convert(v))
 
 
 def _atomic_write(path: Path, write) -> None:

@@ -256,13 +256,17 @@ def test_progress_and_exports(app, client):
         assert len(rows) == db.session().scalar(select(func.count()).select_from(Response)) == 8
     assert {r["recoded"] for r in rows if r["question"] == "Q2"} == {"6"}
     assert {r["label"] for r in rows if r["question"] == "Q2"} == {"-1"}
+    tidy_path = Path(app.instance_path) / "responses.csv"
+    tidy_path.write_bytes(tidy.data)
+    expected = [("A", "B", -1), ("A", "C", -1), ("B", "A", -1), ("B", "C", -1)]
+    assert sorted(GaitWeb.from_responses_csv(tidy_path).labelled_pairs()) == expected  # analysis reads it as is
     for fmt in ("csv", "json", "graphml"):
         response = client.get(f"/researcher/studies/{study_id}/gaitweb.{fmt}")
         assert response.status_code == 200
         path = Path(app.instance_path) / f"web.{fmt}"
         path.write_bytes(response.data)
         web = GaitWeb.read(path)
-        assert sorted(web.labelled_pairs()) == [("A", "B", -1), ("A", "C", -1), ("B", "A", -1), ("B", "C", -1)]
+        assert sorted(web.labelled_pairs()) == expected
     report = client.get(f"/researcher/studies/{study_id}/report.html")
     assert report.status_code == 200 and report.mimetype == "text/html"
     assert "data:image/png;base64," in report.text and "img-src data:" in report.headers["Content-Security-Policy"]
