@@ -246,21 +246,19 @@ def on_floor(motion: Motion) -> Motion:
 
 
 def plant_feet(motion: Motion, height_tol: float = HEIGHT_TOL, speed_tol: float = SPEED_TOL) -> Motion:
-    """The motion with its stance feet pinned by leg IK (rotational motions with hips, knees, ankles)."""
+    """The motion with its stance feet pinned by leg IK (rotational motions with hips, knees, ankles). The
+    legs are independent chains below the pelvis, so both are solved from one forward kinematics pass."""
     sk = motion.skeleton
     index = foot_points(motion)
     positions = motion.world_positions()
-    planted = motion
+    rotations = motion.rotations.copy()
     for side in SIDES:
         if not sk.has(f"{side}_hip", f"{side}_knee", f"{side}_ankle"):
             continue
-        hip, knee, ankle = sk.require(f"{side}_hip", f"{side}_knee", f"{side}_ankle")
+        leg = sk.require(f"{side}_hip", f"{side}_knee", f"{side}_ankle")
         targets, weights = _pin_targets(positions, motion, side, index, height_tol, speed_tol)
-        active = weights > 0
-        if not active.any():
-            continue
-        solved = two_bone_ik(planted, hip, knee, ankle, targets)
-        rotations = planted.rotations.copy()
-        rotations[active] = solved[active]
-        planted = planted.copy(rotations=rotations)
-    return planted
+        active = np.flatnonzero(weights > 0)
+        if len(active):
+            solved = two_bone_ik(motion, *leg, targets)
+            rotations[np.ix_(active, leg)] = solved[np.ix_(active, leg)]
+    return motion.copy(rotations=rotations)
