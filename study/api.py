@@ -16,8 +16,8 @@ from flask_login import login_required
 from sqlalchemy import func, insert, select, update
 from sqlalchemy.dialects import postgresql, sqlite
 
-from . import db
-from .models import Job, Participant, Response, ResponseAudit, Trial, TrialEvent, questions_of
+from . import db, exports
+from .models import Job, Participant, Response, ResponseAudit, Study, Trial, TrialEvent, questions_of
 from .participant import completion_redirect, current, may_take_part, next_step
 
 api = Blueprint("api", __name__)
@@ -156,6 +156,16 @@ def finish():
         s.commit()
     return jsonify(finished=True, completion_code=person.study.completion_code,
                    redirect=completion_redirect(person.study, person))
+
+
+@api.get("/studies/<int:study_id>/progress")
+@login_required
+def study_progress(study_id: int):
+    """Live progress of a study, polled by the researcher's study page."""
+    study = db.session().get(Study, study_id)
+    if study is None:
+        abort(404)
+    return jsonify(exports.progress(db.session(), study))
 
 
 @api.get("/jobs/<int:job_id>")

@@ -75,7 +75,9 @@ def dashboard():
 def create_study():
     s = db.session()
     try:
-        study = operations.create_study(s, request.form.to_dict())
+        settings = request.form.to_dict()
+        settings["same_gender"] = "same_gender" in request.form  # an unticked box sends nothing
+        study = operations.create_study(s, settings)
     except GaitwebError as err:
         s.rollback()
         studies = s.scalars(select(Study).order_by(Study.created_at.desc())).all()

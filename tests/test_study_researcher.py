@@ -59,9 +59,12 @@ def participants(app) -> dict[str, Participant]:
 
 def test_create_study_and_bad_settings_name_the_field(app, client):
     study_id = new_study(client, n_2afc_pairs="6", same_gender="on", catch_trials="1")
+    unticked = client.post("/researcher/studies", data={"name": "mixed", "csrf_token": token_of(client)})
     with app.app_context():
         study = db.session().get(Study, study_id)
         assert (study.seed, study.n_2afc_pairs, study.catch_trials, study.same_gender) == (4, 6, 1, True)
+        mixed = db.session().get(Study, int(unticked.headers["Location"].rsplit("/", 1)[1]))
+        assert mixed.same_gender is False
     bad = client.post("/researcher/studies", data={"name": "other", "seed": "abc", "csrf_token": token_of(client)})
     assert bad.status_code == 400 and "seed: &#39;abc&#39; is not a whole number" in bad.text
     again = client.post("/researcher/studies", data={"name": "pilot", "csrf_token": token_of(client)})
@@ -248,8 +251,11 @@ def test_progress_and_exports(app, client):
                                  headers={"X-CSRFToken": token})
         if code == "A":
             assert participant.post("/api/finish", headers={"X-CSRFToken": token}).status_code == 200
+    live = client.get(f"/api/studies/{study_id}/progress").json
+    assert (live["participants"], live["started"], live["finished"]) == (3, 2, 1)
+    assert live["answers"] == {"A": 4, "B": 4, "C": 0} and live["median_time_s"] >= 0
     page = client.get(f"/researcher/studies/{study_id}")
-    assert "3 participants" in page.text and "2 started" in page.text and "1 finished" in page.text
+    assert '<span data-field="started">2</span> started' in page.text and 'data-answers-for="A">4<' in page.text
     tidy = client.get(f"/researcher/studies/{study_id}/responses.csv")
     rows = list(csv.DictReader(io.StringIO(tidy.text)))
     with app.app_context():

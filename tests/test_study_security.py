@@ -20,7 +20,7 @@ READ_ONLY_GET = {"static", "index", "participant.invitation", "participant.platf
                  "participant.consent", "participant.demographics", "participant.instructions",
                  "participant.trial", "participant.video", "participant.complete", "researcher.login",
                  "researcher.dashboard", "researcher.study_page", "researcher.export_responses",
-                 "researcher.export_gaitweb", "researcher.report", "researcher.model_card", "api.job_progress"}
+                 "researcher.export_gaitweb", "researcher.report", "researcher.model_card", "api.job_progress", "api.study_progress"}
 
 
 @pytest.fixture
@@ -136,7 +136,8 @@ def test_researcher_pages_need_login(app):
         if "GET" in rule.methods and rule.endpoint.startswith("researcher.") and rule.endpoint != "researcher.login":
             response = client.get(sample_url(rule))
             assert response.status_code == 302 and "/researcher/login" in response.headers["Location"], rule.rule
-    assert client.get("/api/jobs/1").status_code in (302, 401)
+    for path in ("/api/jobs/1", "/api/studies/1/progress"):
+        assert client.get(path).status_code in (302, 401), path
     login(app, client)
     assert client.get("/researcher/").status_code == 200
 

@@ -1,13 +1,29 @@
-// Researcher study page: poll the stimulus job's progress until it is done or failed.
+// Researcher study page: live progress of the study and of its stimulus job, polled from the JSON API.
 "use strict";
 
-document.addEventListener("DOMContentLoaded", () => {
-  const job = document.getElementById("job");
-  if (!job || !["queued", "running"].includes(job.dataset.status)) return;
+async function fetchJSON(url) {
+  const response = await fetch(url, {credentials: "same-origin"});
+  return response.ok ? response.json() : null;
+}
+
+function pollProgress(box) {
+  setInterval(async () => {
+    const data = await fetchJSON(box.dataset.url);
+    if (!data) return;
+    box.querySelectorAll("[data-field]").forEach((span) => {
+      const value = data[span.dataset.field];
+      span.textContent = span.dataset.field === "median_time_s" ? (value == null ? "—" : `${Math.round(value)} s`) : value;
+    });
+    document.querySelectorAll("[data-answers-for]").forEach((cell) => {
+      cell.textContent = data.answers[cell.dataset.answersFor] ?? cell.textContent;
+    });
+  }, 5000);
+}
+
+function pollJob(job) {
   const timer = setInterval(async () => {
-    const response = await fetch(job.dataset.url, {credentials: "same-origin"});
-    if (!response.ok) return;
-    const data = await response.json();
+    const data = await fetchJSON(job.dataset.url);
+    if (!data) return;
     document.getElementById("job-status").textContent = data.status;
     document.getElementById("job-done").textContent = data.done;
     document.getElementById("job-total").textContent = data.total;
@@ -17,4 +33,11 @@ document.addEventListener("DOMContentLoaded", () => {
     bar.value = data.done;
     if (!["queued", "running"].includes(data.status)) clearInterval(timer);
   }, 1000);
+}
+
+document.addEventListener("DOMContentLoaded", () => {
+  const progress = document.getElementById("progress");
+  if (progress) pollProgress(progress);
+  const job = document.getElementById("job");
+  if (job && ["queued", "running"].includes(job.dataset.status)) pollJob(job);
 });
