@@ -207,3 +207,29 @@ def test_cli_synthesize_writes_bvh_and_report(population, tmp_path):
     assert failed.returncode == 2
     assert failed.stderr.startswith("gaitweb: error:") and len(failed.stderr.strip().splitlines()) == 1
     assert not (tmp_path / "x.bvh").exists()
+
+
+def test_real_capture_against_a_real_mocap_database(shared_data, tmp_path):
+    """CMU S12, seen only through the Kinect-like noise model, against the CMU walks of S02–S08."""
+    from scipy.spatial.distance import pdist, squareform
+
+    from motion.noise import kinect_capture
+    from synthesis.database import descriptor_distances, make_entry, reference_skeleton
+
+    database = GaitDatabase.open(shared_data / "mocap" / "cmu_mb_bvh_01-09", cache=tmp_path / "cache")
+    subjects = [i["id"].split("_")[0] for i in database.info]
+    distance = squareform(pdist(database.descriptors,
+                                lambda a, b: descriptor_distances(a, b[None], database.scale)[0]))
+    model = train_pair_model(database.descriptors, distance, subjects)
+    clean = load(shared_data / "mocap" / "cmu_bvh_misc" / "cmu_12_01_walk.bvh")
+    query = kinect_capture(clean, seed=3)
+    out = tmp_path / "s12.bvh"
+    motion, report = synthesize(query, database, model, n_cycles=3, output=out)
+    back = load(out)
+    assert back.n_frames == motion.n_frames and report["query"]["fps"] == pytest.approx(30.0)
+    assert report["quality"]["seam"]["position_m"] < 1e-3
+    assert foot_skate(back)["max_m"] < 0.01
+    # nearer the subject's clean gait than the median database walk is
+    x_clean = make_entry(clean, reference_skeleton()).descriptor
+    d_out = descriptor_distances(x_clean, output_descriptor(motion)[None], database.scale)[0]
+    assert d_out < np.median(database.distances(x_clean))
