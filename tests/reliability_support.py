@@ -433,3 +433,215 @@ def _main() -> None:
 
 if __name__ == "__main__":
     _main()
+
+
+# ----------------------------------------------------------------------------- crash durability under load
+def prepare_study(instance: Path, participants: int, n_2afc_pairs: int = 2) -> tuple[list[str], int]:
+    """A planned study of ``participants`` people (two genders, no videos: answers do not need them) in a
+    SQLite database of ``instance``; returns their invitation paths and the most questions one person has."""
+    from study import create_app, db, operations
+    from study.models import Participant, questions_of
+
+    app = create_app({"INSTANCE_PATH": str(instance), "RESUME_JOBS": False, "SECRET_KEY": "reliability"})
+    with app.app_context():
+        s = db.session()
+        study = operations.create_study(s, {"name": "crash", "seed": 2, "n_2afc_pairs": n_2afc_pairs})
+        rows = "code,gender\n" + "".join(f"P{i:03d},{('female', 'male')[i % 2]}\n" for i in range(participants))
+        operations.import_participants(s, study, rows, "crash.csv")
+        for person in s.query(Participant).filter_by(study_id=study.id):
+            person.walk_path, person.walk_hash = f"/nonexistent/{person.code}.bvh", f"hash-{person.code}"
+        s.commit()
+        operations.plan(s, study)
+        links = operations.issue_invitations(s, study, "")
+        most = max(sum(len(questions_of(t.kind)) for t in p.trials) for p in study.participants)
+    app.extensions["gaitweb.engine"].dispose()
+    return [row["url"] for row in links], most
+
+
+class Gunicorn:
+    """``study:create_app()`` under gunicorn (2 workers) on 127.0.0.1, killable with SIGKILL and restartable."""
+
+    def __init__(self, instance: Path, workers: int = 2, threads: int = 4):
+        from study_support import free_port
+
+        self.instance, self.port = instance, free_port()
+        self.base = f"http://127.0.0.1:{self.port}"
+        self.command = [sys.executable, "-m", "gunicorn", "-w", str(workers), "-k", "gthread", "--threads",
+                        str(threads), "-b", f"127.0.0.1:{self.port}", "--log-level", "warning", "study:create_app()"]
+        self.env = {**os.environ, "GAITWEB_INSTANCE_PATH": str(instance), "GAITWEB_SECRET_KEY": "reliability",
+                    "GAITWEB_AUTO_MIGRATE": "false", "GAITWEB_RESUME_JOBS": "false"}
+        self.process: subprocess.Popen | None = None
+        self.kills = 0
+
+    def start(self, timeout_s: float = 60.0) -> None:
+        import requests
+
+        log = (self.instance.parent / "gunicorn.log").open("ab")
+        self.process = subprocess.Popen(self.command, cwd=ROOT, env=self.env, start_new_session=True,
+                                        stdout=log, stderr=log)
+        log.close()
+        deadline = time.monotonic() + timeout_s
+        while time.monotonic() < deadline:
+            try:
+                if requests.get(self.base + "/", allow_redirects=False, timeout=2).status_code < 500:
+                    return
+            except requests.RequestException:
+                time.sleep(0.1)
+        raise RuntimeError(f"gunicorn did not answer within {timeout_s:.0f} s (log: {self.instance.parent}/gunicorn.log)")
+
+    def kill(self) -> None:
+        """SIGKILL the master and every worker at once (no graceful shutdown, no atexit, no flush)."""
+        os.killpg(self.process.pid, signal.SIGKILL)
+        self.process.wait(timeout=30)
+        self.kills += 1
+
+    def stop(self) -> None:
+        if self.process is not None and self.process.poll() is None:
+            os.killpg(self.process.pid, signal.SIGTERM)
+            self.process.wait(timeout=30)
+
+
+class ResilientParticipant:
+    """One simulated participant following the real flow (link → consent → demographics → instructions →
+    trials through the JSON API the pages use → finish) who, like survey.js, retries an unacknowledged
+    answer with the same idempotency key until the server confirms it, across server crashes."""
+
+    def __init__(self, base: str, link: str, rng, give_up_at: float):
+        import requests
+
+        self.base, self.link, self.rng, self.give_up_at = base, link, rng, give_up_at
+        self.http = requests.Session()
+        self.csrf = ""
+        self.acknowledged: dict[tuple[int, str], int] = {}  # (trial id, question) → value the server confirmed
+        self.retries = 0
+        self.errors: list[str] = []
+        self.finished = False
+
+    def _call(self, method: str, path: str, **kwargs):
+        """One request, repeated while the server is down or restarting (connection errors, 502/503)."""
+        import requests
+
+        while time.monotonic() < self.give_up_at:
+            try:
+                response = self.http.request(method, self.base + path, timeout=10, **kwargs)
+            except requests.RequestException as err:
+                self.retries += 1
+                self.errors.append(type(err).__name__)
+                time.sleep(0.05 + self.rng.uniform(0, 0.1))
+                continue
+            if response.status_code >= 500:
+                self.errors.append(f"HTTP {response.status_code}")
+                self.retries += 1
+                time.sleep(0.1)
+                continue
+            return response
+        raise TimeoutError(f"{self.link}: server unreachable until the deadline")
+
+    def _page(self, path: str):
+        page = self._call("GET", path)
+        found = re.search(r'name="csrf-token" content="([^"]+)"', page.text)
+        if found:
+            self.csrf = found.group(1)
+        return page
+
+    def run(self, think_s: float = 0.0) -> None:
+        self._page(self.link)
+        for step, form in (("/p/consent", {"consent": "agree"}), ("/p/demographics", {"gender": "female", "age": "30"}),
+                           ("/p/instructions", {})):
+            self._page(step)  # redirects onward when already done (a resumed participant)
+            self._call("POST", step, data={**form, "csrf_token": self.csrf})
+        while time.monotonic() < self.give_up_at:
+            page = self._page("/p/trial")
+            trial = re.search(r'data-trial-id="(\d+)" data-questions="([a-z0-9,]+)"', page.text)
+            if trial is None:  # every trial answered: the finish page
+                done = self._call("POST", "/api/finish", json={}, headers={"X-CSRFToken": self.csrf})
+                self.finished = done.status_code == 200 and done.json().get("finished") is True
+                return
+            for question in trial.group(2).split(","):
+                self.answer(int(trial.group(1)), question)
+                time.sleep(think_s)
+
+    def answer(self, trial_id: int, question: str) -> None:
+        import secrets
+
+        value = int(self.rng.integers(1, 3 if question == "choice" else 8))
+        body = {"trial_id": trial_id, "question": question, "value": value,
+                "idempotency_key": secrets.token_hex(12), "response_time_ms": 1500}
+        while time.monotonic() < self.give_up_at:
+            response = self._call("POST", "/api/answers", json=body, headers={"X-CSRFToken": self.csrf})
+            if response.status_code == 200 and response.json().get("saved") is True:
+                self.acknowledged[(trial_id, question)] = response.json()["value"]
+                return
+            if response.status_code == 400 and response.json().get("error") == "csrf":
+                self.csrf = response.json()["csrf_token"]  # a fresh token, then the same answer again
+                continue
+            raise AssertionError(f"answer refused: HTTP {response.status_code} {response.text[:200]}")
+
+    def resume_state(self):
+        """Where this participant's browser is sent now: (status of /p/trial, trial id shown or None)."""
+        page = self._call("GET", "/p/trial")
+        trial = re.search(r'data-trial-id="(\d+)"', page.text)
+        return page.status_code, page.url, int(trial.group(1)) if trial else None
+
+
+def crash_run(participants: int, kills: int, seconds: float, scratch: Path, seed: int = 0) -> dict:
+    """Concurrent participants against gunicorn, SIGKILLed ``kills`` times spread over the run and restarted;
+    then every acknowledged answer is looked up in the database. Returns the figures."""
+    import threading
+
+    import numpy as np
+    from sqlalchemy import create_engine, text
+
+    instance = scratch / "instance"
+    links, most_questions = prepare_study(instance, participants)
+    server = Gunicorn(instance)
+    server.start()
+    started = time.monotonic()
+    people = [ResilientParticipant(server.base, link, np.random.default_rng([seed, i]), started + seconds + 120)
+              for i, link in enumerate(links)]
+    failures: list[str] = []
+
+    def run(person: ResilientParticipant) -> None:
+        try:
+            person.run(think_s=0.8 * seconds / most_questions)  # answers spread over the whole run
+        except Exception as err:  # noqa: BLE001 — reported as a failure of the run
+            failures.append(f"{person.link[:12]}…: {type(err).__name__}: {err}")
+
+    threads = [threading.Thread(target=run, args=(p,), daemon=True) for p in people]
+    try:
+        for t in threads:
+            t.start()
+        for _ in range(kills):
+            time.sleep(seconds / (kills + 1))
+            server.kill()
+            time.sleep(0.3)
+            server.start()
+        for t in threads:
+            t.join(timeout=max(1.0, started + seconds + 150 - time.monotonic()))
+        resumed = [p.resume_state() for p in people]
+        fresh = [ResilientParticipant(server.base, p.link, p.rng, time.monotonic() + 30) for p in people[:3]]
+        via_link = [(page.status_code, page.url) for page in (f._page(f.link) for f in fresh)]
+    finally:
+        server.stop()
+    elapsed = time.monotonic() - started
+
+    engine = create_engine(f"sqlite:///{instance / 'gaitweb.sqlite3'}")
+    with engine.connect() as connection:
+        stored = {(t, q): v for t, q, v in connection.execute(text("SELECT trial_id, question, value FROM responses"))}
+        duplicates = connection.execute(text(
+            "SELECT COUNT(*) FROM (SELECT 1 FROM responses GROUP BY participant_id, trial_id, question "
+            "HAVING COUNT(*) > 1)")).scalar()
+        finished = connection.execute(text("SELECT COUNT(*) FROM participants WHERE finished_at IS NOT NULL")).scalar()
+    engine.dispose()
+    acknowledged = {key: v for p in people for key, v in p.acknowledged.items()}
+    lost = sorted(key for key, v in acknowledged.items() if stored.get(key) != v)
+    unacknowledged_rows = len(set(stored) - set(acknowledged))  # saved, but the reply was cut by a kill
+    cannot_resume = [p.link[:12] for p, (status, url, trial) in zip(people, resumed, strict=True)
+                     if status != 200 or not (url.endswith("/p/complete") if p.finished else trial is not None)]
+    cannot_resume += [f"{url} (fresh device)" for status, url in via_link
+                      if status != 200 or not url.endswith(("/p/complete", "/p/trial"))]
+    return {"participants": participants, "answers_acknowledged": len(acknowledged), "answers_stored": len(stored),
+            "kills_survived": server.kills if not failures else 0, "kills": server.kills, "lost": len(lost),
+            "lost_examples": lost[:5], "duplicates": int(duplicates), "finished": int(finished),
+            "saved_but_unacknowledged": unacknowledged_rows, "retries": sum(p.retries for p in people),
+            "cannot_resume": cannot_resume, "failures": failures, "seconds": round(elapsed, 1)}
