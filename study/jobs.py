@@ -50,7 +50,7 @@ def video_key(trial: Trial, study: Study, people: dict[str, Participant]) -> str
 
 
 def create_stimuli_job(db_session: Session, study: Study) -> Job:
-    """A queued job for every trial of ``study`` whose video is missing."""
+    """A queued job that will render every missing pair video of ``study`` (run it with `start` or `run`)."""
     job = Job(study_id=study.id, kind=STIMULI, status="queued")
     db_session.add(job)
     db_session.commit()
