@@ -78,7 +78,7 @@ def create_app(config: Mapping[str, Any] | None = None) -> Flask:
         folder.mkdir(parents=True, exist_ok=True)
 
     if app.config["AUTO_MIGRATE"]:
-        db.upgrade(app.config["DATABASE_URL"])
+        db.upgrade(app.config["DATABASE_URL"], lock=instance / "migrate.lock")
     db.init_app(app)
     csrf.init_app(app)
     security.init_app(app)

@@ -7,6 +7,7 @@ gunicorn workers can share it; PostgreSQL comes through ``GAITWEB_DATABASE_URL``
 
 from __future__ import annotations
 
+import fcntl
 from collections.abc import Iterator
 from contextlib import contextmanager
 from pathlib import Path
@@ -48,9 +49,21 @@ def alembic_config(url: str) -> AlembicConfig:
     return cfg
 
 
-def upgrade(url: str, revision: str = "head") -> None:
-    """Bring the database at ``url`` to ``revision`` (creates the schema on an empty database)."""
-    command.upgrade(alembic_config(url), revision)
+def upgrade(url: str, revision: str = "head", lock: Path | None = None) -> None:
+    """Bring the database at ``url`` to ``revision`` (creates the schema on an empty database).
+
+    With ``lock`` (a file), processes starting together on one machine (gunicorn workers) migrate one
+    after the other instead of racing to create the same tables.
+    """
+    if lock is None:
+        command.upgrade(alembic_config(url), revision)
+        return
+    with lock.open("a") as handle:
+        fcntl.flock(handle, fcntl.LOCK_EX)
+        try:
+            command.upgrade(alembic_config(url), revision)
+        finally:
+            fcntl.flock(handle, fcntl.LOCK_UN)
 
 
 def init_app(app: Flask) -> None:
