@@ -12,6 +12,7 @@ against a baseline run in the same process (one participant alone, no contention
 from __future__ import annotations
 
 import argparse
+import ctypes
 import http.client
 import json
 import os
@@ -38,6 +39,12 @@ from study import create_app, db, operations  # noqa: E402
 from study.models import Participant  # noqa: E402
 
 GOAL_RATE, GOAL_P99_MS = 300.0, 100.0
+PR_SET_PDEATHSIG = 1
+
+
+def _die_with_parent() -> None:
+    """In the gunicorn child: get SIGTERM if this script dies (even by SIGKILL), so no server is left."""
+    ctypes.CDLL("libc.so.6", use_errno=True).prctl(PR_SET_PDEATHSIG, signal.SIGTERM)
 
 
 def free_port() -> int:
@@ -202,7 +209,7 @@ def main() -> None:
         server = subprocess.Popen(
             [sys.executable, "-m", "gunicorn", "-w", "2", "-k", "gthread", "--threads", str(args.threads),
              "-b", f"127.0.0.1:{port}", "--log-level", "warning", "study:create_app()"],
-            cwd=ROOT, env=env, start_new_session=True)
+            cwd=ROOT, env=env, start_new_session=True, preexec_fn=_die_with_parent)
         base = f"http://127.0.0.1:{port}"
         try:
             for _ in range(100):
