@@ -26,7 +26,6 @@ from .cycle import normalize_quaternions
 HEIGHT_TOL = 0.03
 SPEED_TOL = 0.5
 FADE_S = 0.1
-SLIDE_FACTOR = 3.0
 MAX_PIN_OFFSET = 0.08  # m: larger corrections are not skate clean-up but a wrong contact; left alone
 SIDES = ("left", "right")
 
@@ -221,7 +220,7 @@ def stance_velocity_correction(motion: Motion, height_tol: float = HEIGHT_TOL,
     total = np.zeros((motion.n_frames, 3))
     count = np.zeros(motion.n_frames)
     for (_, _), j in foot_points(motion).items():
-        down = contact_mask(positions[:, j], motion.fps, height_tol, SLIDE_FACTOR * speed_tol)
+        down = contact_mask(positions[:, j], motion.fps, height_tol, speed_tol)
         total[down] -= velocity[down, j]
         count += down
     correction = np.where(count[:, None] > 0, total / np.maximum(count, 1)[:, None], 0.0)
