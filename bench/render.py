@@ -120,11 +120,12 @@ def study(tmp: Path, duration: float, workers: int) -> None:
     manifest = load_manifest(path)
     jobs = manifest.jobs()
     print(f"10-participant study: {len(jobs)} pairs, {duration:g} s walks at 30 fps, {workers} worker processes")
-    wall = time.perf_counter()
+    wall, cpu = time.perf_counter(), cpu_seconds()
     stimuli = render_study_stimuli(jobs, manifest.cache_dir, workers=workers)
-    first = time.perf_counter() - wall
+    first, used = time.perf_counter() - wall, cpu_seconds() - cpu  # pool workers count once they exit
     clips = len(list(manifest.cache_dir.rglob("*.mp4"))) - len(stimuli)
-    print(f"  empty cache: {first:6.1f} s wall for {clips} clips + {len(stimuli)} pairs (goal <= 300 s)")
+    print(f"  empty cache: {first:6.1f} s wall, {used:6.1f} CPU-s (all processes) for {clips} clips + "
+          f"{len(stimuli)} pairs (goal <= 300 s wall); {used / os.cpu_count():6.1f} s on {os.cpu_count()} idle cores")
     wall = time.perf_counter()
     again = render_study_stimuli(jobs, manifest.cache_dir, workers=workers)
     print(f"  warm cache:  {time.perf_counter() - wall:6.1f} s wall, {sum(s.rendered for s in again)} rendered")

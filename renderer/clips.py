@@ -75,18 +75,16 @@ def render_clip(motion: Motion, avatar: Avatar, path: str | os.PathLike, setting
     posed = prepare_motion(motion, avatar, settings)
     poster_path = path.with_suffix(".png") if poster == "auto" else (Path(poster) if poster else None)
     frames = render_frames([Actor(avatar, posed)], settings)
-    first_written: dict = {}
+    middle = posed.n_frames // 2
 
     def with_poster():
-        middle = posed.n_frames // 2
         for index, frame in enumerate(frames):
-            if index == middle and poster_path is not None:
+            if index == middle and poster_path is not None:  # written before the video is renamed in
                 write_poster(frame, poster_path)
-                first_written["poster"] = poster_path
             yield frame
 
     n = write_video(with_poster(), path, settings.fps)
-    return ClipInfo(path, first_written.get("poster"), n, settings.width, settings.height, settings.fps)
+    return ClipInfo(path, poster_path, n, settings.width, settings.height, settings.fps)
 
 
 def render_cached_clip(motion: Motion, avatar: Avatar, cache: ClipCache, settings: RenderSettings) -> tuple[str, bool]:

@@ -36,7 +36,7 @@ from pathlib import Path
 from motion import Motion
 from motion.errors import GaitwebError
 
-from .avatar import Avatar, AvatarError, parse_avatar_spec
+from .avatar import Avatar, parse_avatar_spec
 from .cache import ClipCache
 from .clips import clip_key, pair_key, render_clip
 from .scene import RenderSettings
@@ -341,7 +341,7 @@ def load_manifest(path: str | os.PathLike) -> StudyManifest:
         settings = RenderSettings(**settings_doc)
     except TypeError as err:
         raise StudyManifestError(f"{path}: settings: {err}") from None
-    except AvatarError as err:
+    except GaitwebError as err:
         raise StudyManifestError(f"{path}: settings: {err}") from None
     people = doc.get("participants")
     if not isinstance(people, list) or not people:

@@ -15,9 +15,15 @@ import trimesh
 from scipy.ndimage import gaussian_filter1d
 
 from motion import Motion
+from motion.errors import GaitwebError
 
-from .avatar import Avatar, AvatarError, RigidAvatar, joint_transforms, parse_colour
+from .avatar import Avatar, RigidAvatar, joint_transforms, parse_colour
 from .gl import offscreen_renderer, pyrender_module
+
+
+class RenderSettingsError(GaitwebError):
+    """A render setting (size, rate, view, colour) is invalid."""
+
 
 VIEWS = {"side": 90.0, "three-quarter": 45.0, "front": 0.0}  # camera azimuth from the walking direction, degrees
 
@@ -40,13 +46,13 @@ class RenderSettings:
 
     def __post_init__(self) -> None:
         if self.width < 16 or self.height < 16 or self.width % 2 or self.height % 2:
-            raise AvatarError(f"frame size {self.width}x{self.height} must be even and at least 16x16")
+            raise RenderSettingsError(f"frame size {self.width}x{self.height} must be even and at least 16x16")
         if self.view not in VIEWS:
-            raise AvatarError(f"view {self.view!r} must be one of {', '.join(VIEWS)}")
+            raise RenderSettingsError(f"view {self.view!r} must be one of {', '.join(VIEWS)}")
         if not (1.0 <= self.fps <= 240.0):
-            raise AvatarError(f"fps={self.fps} must be between 1 and 240")
+            raise RenderSettingsError(f"fps={self.fps} must be between 1 and 240")
         if self.cycles is not None and self.cycles < 1:
-            raise AvatarError(f"cycles={self.cycles} must be at least 1")
+            raise RenderSettingsError(f"cycles={self.cycles} must be at least 1")
         for name in ("background", "floor", "grid"):
             parse_colour(getattr(self, name), name)
 
@@ -56,7 +62,7 @@ class RenderSettings:
         try:
             w, h = (int(x) for x in text.lower().split("x"))
         except ValueError:
-            raise AvatarError(f"size {text!r} is not WIDTHxHEIGHT like 640x360") from None
+            raise RenderSettingsError(f"size {text!r} is not WIDTHxHEIGHT like 640x360") from None
         return w, h
 
     def as_dict(self) -> dict:
