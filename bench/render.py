@@ -135,6 +135,7 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--quick", action="store_true", help="shorter walks")
     parser.add_argument("--skip-study", action="store_true")
+    parser.add_argument("--study-only", action="store_true")
     parser.add_argument("--workers", type=int, default=2)
     args = parser.parse_args()
     duration = 2.0 if args.quick else 6.0
@@ -144,10 +145,11 @@ def main() -> None:
     cesium = load_glb(DATA / "avatars" / "CesiumMan.glb")
     with tempfile.TemporaryDirectory(prefix="gaitweb-bench-") as scratch:
         tmp = Path(scratch)
-        single_view(default, left, "default avatar", tmp)
-        single_view(cesium, left, "skinned CesiumMan.glb (3273 vertices)", tmp)
-        pair(default, left, right, "default", tmp)
-        pair(cesium, left, right, "glb", tmp)
+        if not args.study_only:
+            single_view(default, left, "default avatar", tmp)
+            single_view(cesium, left, "skinned CesiumMan.glb (3273 vertices)", tmp)
+            pair(default, left, right, "default", tmp)
+            pair(cesium, left, right, "glb", tmp)
         if not args.skip_study:
             study(tmp, 3.0 if args.quick else 5.0, args.workers)
     print(f"load average {os.getloadavg()[0]:.1f} at the end")
