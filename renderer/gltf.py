@@ -21,6 +21,7 @@ from pathlib import Path
 
 import networkx as nx
 import numpy as np
+import trimesh
 from PIL import Image
 from scipy.spatial.transform import Rotation
 
@@ -266,8 +267,6 @@ def _skinned_avatar(path: Path, mapping: dict[str, str]) -> SkinnedAvatar:
             raise GlbError(path, f"primitive {k}: indices point past its {len(p)} vertices")
         n = r.accessor(a.NORMAL, f"primitive {k} NORMAL").astype(np.float64) if a.NORMAL is not None else None
         if n is None:
-            import trimesh
-
             n = trimesh.Trimesh(p, idx, process=False).vertex_normals
         jt = r.accessor(a.JOINTS_0, f"primitive {k} JOINTS_0").astype(np.int64)
         wt = r.accessor(a.WEIGHTS_0, f"primitive {k} WEIGHTS_0").astype(np.float64)

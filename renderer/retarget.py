@@ -16,9 +16,12 @@ vertical correction puts the lowest foot of every stance frame on the floor (y =
 from __future__ import annotations
 
 import numpy as np
+from scipy.spatial.transform import Rotation
 
 from motion import Motion, Skeleton
 from motion.errors import GaitwebError, MissingJointsError
+
+from .avatar import joint_transforms
 
 LEG_JOINTS = ("pelvis", "left_hip", "left_knee", "left_ankle", "right_hip", "right_knee", "right_ankle")
 FOOT_JOINTS = ("left_ankle", "left_toe", "right_ankle", "right_toe")
@@ -116,8 +119,6 @@ def _complete_globals(target: Skeleton, mapped: dict[int, np.ndarray], n_frames:
 
 
 def _local_quaternions(target: Skeleton, glob: np.ndarray) -> np.ndarray:
-    from scipy.spatial.transform import Rotation
-
     local = glob.copy()
     child = np.arange(1, target.n_joints)
     local[:, child] = np.einsum("fjba,fjbc->fjac", glob[:, target.parents[child]], glob[:, child])
@@ -132,8 +133,6 @@ def contact_heights(motion: Motion, target) -> tuple[np.ndarray, np.ndarray]:
     skeleton = motion.skeleton
     sides = {skeleton.canonical[n]: int(n.startswith("right")) for n in FOOT_JOINTS if n in skeleton.canonical}
     if hasattr(target, "sole_points"):
-        from .avatar import joint_transforms
-
         weights, rest = target.sole_points()
         T = joint_transforms(motion, skeleton.rest_positions())[:, :, :3, :]
         F, J = T.shape[:2]
@@ -235,8 +234,6 @@ def foot_lifts(heights: np.ndarray, side: np.ndarray, speeds: np.ndarray) -> np.
 
 def _align(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     """Rotation matrices (F, 3, 3) turning directions a onto b by the shortest arc."""
-    from scipy.spatial.transform import Rotation
-
     a, b = _unit(a), _unit(b)
     axis = np.cross(a, b)
     sin = np.linalg.norm(axis, axis=-1, keepdims=True)
@@ -248,8 +245,6 @@ def plant_feet(motion: Motion, target) -> Motion:
     """Two-bone leg IK after the root correction: each foot of a stance frame reaches the floor (double
     support included) and a swinging foot is lifted out of it, by moving the ankle vertically with the
     hip and knee rotations (knee in its own bending plane); the foot keeps its world orientation."""
-    from scipy.spatial.transform import Rotation
-
     sk = motion.skeleton
     lifts = foot_lifts(*contact_heights(motion, target), ankle_speeds(motion))
     glob = motion.global_rotation_matrices().copy()
