@@ -87,13 +87,17 @@ def cross_validate_pairs(model: BaseEstimator, data: PairData, protocol: str = "
     return CVResult(protocol, predictions, y, skipped)
 
 
+class TooFewPairsError(GaitwebError):
+    """A study too small for a cross-validation protocol (a pilot): the message says what is missing."""
+
+
 def _folds(data: PairData, protocol: str, n_splits: int, n_repeats: int, seed: int):
     """Per trial, the list of (train pair indices, test pair indices)."""
     y = data.labels
     if protocol == "repeated":
         counts = np.bincount((y == DISSIMILAR).astype(int), minlength=2)
         if counts.min() < n_splits:
-            raise GaitwebError(f"repeated {n_splits}-fold CV needs {n_splits} pairs of each class, "
+            raise TooFewPairsError(f"repeated {n_splits}-fold CV needs {n_splits} pairs of each class, "
                                f"got {counts[0]} similar and {counts[1]} dissimilar")
         splitter = RepeatedStratifiedKFold(n_splits=n_splits, n_repeats=n_repeats, random_state=seed)
         splits = list(splitter.split(np.zeros(len(y)), y))
@@ -102,7 +106,7 @@ def _folds(data: PairData, protocol: str, n_splits: int, n_repeats: int, seed: i
     elif protocol == "grouped":
         gaits = np.unique(data.pairs)
         if len(gaits) < 2 * n_splits:
-            raise GaitwebError(f"grouped {n_splits}-fold CV needs at least {2 * n_splits} gaits, got {len(gaits)}")
+            raise TooFewPairsError(f"grouped {n_splits}-fold CV needs at least {2 * n_splits} gaits, got {len(gaits)}")
         for trial in range(n_repeats):
             folds = []
             for train_g, test_g in KFold(n_splits, shuffle=True, random_state=seed + trial).split(gaits):

@@ -33,7 +33,7 @@ from motion.motion import Motion
 
 from .classifier import DISSIMILAR, SIMILAR, PairClassifier, stack_pairs
 from .descriptor import DESCRIPTOR_NAMES, DESCRIPTOR_VERSION, describe
-from .evaluation import DEFAULT_SPLITS, PairData, evaluate, format_table, summary
+from .evaluation import DEFAULT_SPLITS, PairData, TooFewPairsError, evaluate, format_table, summary
 from .gaitweb import GaitWeb
 from .robust import DEFAULT_CUTOFF_HZ, ROBUST_NAMES, ROBUST_VERSION, robust_features
 
@@ -316,8 +316,15 @@ def train(webs: list[str | os.PathLike], motions_dir: str | os.PathLike, out: st
     labels = np.array([lab for _, _, lab in labelled])
     data = PairData(table, pairs, labels, gait_ids)
 
+    if len(np.unique(labels)) < 2:
+        raise GaitwebError(f"train: every labelled pair of {', '.join(map(str, webs))} has the same label; "
+                           "a classifier needs similar and dissimilar pairs")
     model = settings.classifier(random_state=seed)
-    reports = evaluate(data, model, n_repeats=n_repeats, seed=seed, n_boot=n_boot)
+    try:
+        reports = evaluate(data, model, n_repeats=n_repeats, seed=seed, n_boot=n_boot)
+        cv = {**summary(reports), "n_repeats": n_repeats, "seed": seed, "n_splits": DEFAULT_SPLITS}
+    except TooFewPairsError as err:  # a pilot study: the model is still trained, its card says why no CV
+        reports, cv = {}, {"skipped": str(err)}
     classifier = model.fit(stack_pairs(table, pairs), labels)
     card = {
         "card_format": CARD_FORMAT,
@@ -329,8 +336,7 @@ def train(webs: list[str | os.PathLike], motions_dir: str | os.PathLike, out: st
                    "similar": int((labels == SIMILAR).sum()), "dissimilar": int((labels != SIMILAR).sum())},
         "gaits": {"ids": gait_ids, "motion_sha256": [motions[g].content_hash() for g in gait_ids],
                   "files": [files[g].name for g in gait_ids]},
-        "cv": {**summary(reports), "n_repeats": n_repeats, "seed": seed,
-               "n_splits": DEFAULT_SPLITS},
+        "cv": cv,
     }
     name_dir = Path(out)
     previous_dir = resolve_model_dir(previous) if previous else (
@@ -340,7 +346,7 @@ def train(webs: list[str | os.PathLike], motions_dir: str | os.PathLike, out: st
     model_dir = save_model(name_dir, classifier, settings, gait_ids, table, card)
     tables = "\n\n".join(format_table(per_model, f"{protocol} cross-validation ({n_repeats} trials), "
                                                  f"{len(labels)} pairs over {len(gait_ids)} gaits")
-                         for protocol, per_model in reports.items())
+                         for protocol, per_model in reports.items()) or f"cross-validation skipped: {cv.get('skipped')}"
     return TrainingResult(model_dir, read_card(model_dir), tables)
 
 

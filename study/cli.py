@@ -17,6 +17,7 @@ from renderer import cli as renderer_cli
 from synthesis import cli as synthesis_cli
 
 from . import commands as study_commands
+from . import demo
 
 
 @click.group(context_settings={"help_option_names": ["-h", "--help"]})
@@ -25,7 +26,7 @@ def gaitweb() -> None:
     """gaitweb: perceptual studies of walking and personalized gait synthesis."""
 
 
-for module in (motion_cli, analysis_cli, renderer_cli, synthesis_cli, study_commands):
+for module in (motion_cli, analysis_cli, renderer_cli, synthesis_cli, study_commands, demo):
     for command in module.commands:
         gaitweb.add_command(command)
 

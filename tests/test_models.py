@@ -133,3 +133,17 @@ def test_cli_errors_are_one_line(study_files, tmp_path, capsys):
     assert code == 2 and "models folder not found" in err
     with pytest.raises(ModelError, match="no model here"):
         load_model(tmp_path)
+
+
+def test_a_pilot_too_small_for_cross_validation_still_trains(tmp_path):
+    from analysis.models import train
+
+    pilot = simulate_study(6, 2, seed=5)
+    pilot.write_motions(tmp_path / "motions")
+    labels = {lab for _, _, lab in pilot.web().labelled_pairs()}
+    assert len(labels) == 2, "the seed must give both labels for this test to mean anything"
+    result = train([pilot.to_csv(tmp_path / "pilot.csv")], tmp_path / "motions", tmp_path / "models" / "pilot",
+                   n_repeats=1, n_boot=10)
+    assert "needs" in result.card["cv"]["skipped"]
+    assert result.tables.startswith("cross-validation skipped")
+    assert load_model(result.model_dir).card["counts"]["gaits"] <= 6
