@@ -11,6 +11,7 @@ from pathlib import Path
 
 import click
 from sqlalchemy import select
+from sqlalchemy.engine import make_url
 
 from motion.errors import GaitwebError
 
@@ -158,6 +159,32 @@ def export(app, study_name: str, out: Path, what: str) -> None:
         else:
             exports.write_gaitweb(s, study, out)
     click.echo(f"wrote {out}")
+
+
+@study_group.command("backup")
+@click.argument("out", type=click.Path(dir_okay=False, path_type=Path))
+@click.pass_obj
+def backup_command(app, out: Path) -> None:
+    """Write a consistent backup of the study database to OUT while the app runs (SQLite or pg_dump)."""
+    from . import backup
+
+    backup.backup(app.config["DATABASE_URL"], out)
+    click.echo(f"backed up {make_url(app.config['DATABASE_URL']).render_as_string()} to {out}")
+
+
+@study_group.command("restore")
+@click.argument("source", type=click.Path(exists=True, dir_okay=False, path_type=Path))
+@click.option("--yes", is_flag=True, help="Do not ask before replacing the database.")
+@click.pass_obj
+def restore_command(app, source: Path, yes: bool) -> None:
+    """Replace the study database with the backup SOURCE (then migrate it to this version's schema)."""
+    from . import backup
+
+    if not yes:
+        click.confirm(f"Replace every study, participant and answer in the database with {source}?", abort=True)
+    app.extensions["gaitweb.engine"].dispose()
+    backup.restore(app.config["DATABASE_URL"], source)
+    click.echo(f"restored {source}")
 
 
 @click.command("serve")
