@@ -13,7 +13,7 @@ from datetime import UTC, datetime
 
 from flask import Blueprint, abort, jsonify, request, session
 from flask_login import login_required
-from sqlalchemy import func, insert, select, update
+from sqlalchemy import bindparam, func, insert, select, update
 from sqlalchemy.dialects import postgresql, sqlite
 
 from . import db, exports
@@ -47,28 +47,54 @@ def _assigned_trial(person, data: dict) -> Trial | None:
     return trial if trial is not None and trial.participant_id == person.id else None
 
 
-ANSWERING = (Participant.id, Participant.consent, Participant.reported_gender, Participant.instructions_at,
-             Participant.finished_at, Participant.withdrawn_at, Participant.excluded, Participant.started_at)
-RESPONSE_KEY = ("participant_id", "trial_id", "question")
+# The answer path's statements, built once (building SQL expressions costs more than running them here);
+# their parameters are not named after columns, which insert/update reserve.
+PERSON_STATE = select(Participant.id, Participant.consent, Participant.reported_gender, Participant.instructions_at,
+                      Participant.finished_at, Participant.withdrawn_at, Participant.excluded,
+                      Participant.started_at).where(Participant.id == bindparam("person"))
+OWN_TRIAL = select(Trial.id, Trial.kind).where(Trial.id == bindparam("trial"), Trial.participant_id == bindparam("person"))
+MARK_STARTED = (update(Participant).where(Participant.id == bindparam("person"), Participant.started_at.is_(None))
+                .values(started_at=bindparam("now")))
+SAME_ANSWER = (Response.participant_id == bindparam("person"), Response.trial_id == bindparam("trial"),
+               Response.question == bindparam("asked"))
+SAVED_ANSWER = select(Response.value, Response.idempotency_key).where(*SAME_ANSWER).with_for_update()
+NEW_ANSWER = {"participant_id": bindparam("person"), "trial_id": bindparam("trial"),
+              "question": bindparam("asked"), "value": bindparam("answer"), "idempotency_key": bindparam("key"),
+              "response_time_ms": bindparam("elapsed"), "created_at": bindparam("now"), "updated_at": bindparam("now")}
+INSERT_IF_NEW = {name: dialect.insert(Response).values(**NEW_ANSWER)
+                 .on_conflict_do_nothing(index_elements=("participant_id", "trial_id", "question"))
+                 for name, dialect in (("sqlite", sqlite), ("postgresql", postgresql))}
 
 
-def _insert(dialect: str):
-    """INSERT … ON CONFLICT DO NOTHING for the database in use (SQLite and PostgreSQL both have it)."""
-    return postgresql.insert if dialect == "postgresql" else sqlite.insert
+def _checked_answer(data: dict, kind: str) -> tuple[str, int, str, int | None] | str:
+    """(question, value, key, elapsed ms) of a posted answer for a trial of ``kind``, or what is wrong."""
+    questions = questions_of(kind)
+    question, value, key = data.get("question"), data.get("value"), data.get("idempotency_key")
+    if question not in questions:
+        return f"question must be one of {', '.join(questions)} for this trial"
+    allowed = CHOICES.get(question, LIKERT)
+    if not isinstance(value, int) or isinstance(value, bool) or value not in allowed:
+        return f"value must be an integer from {allowed[0]} to {allowed[-1]}"
+    if not isinstance(key, str) or not IDEMPOTENCY_KEY.fullmatch(key):
+        return "idempotency_key must be 8–64 letters, digits, '-' or '_'"
+    elapsed = data.get("response_time_ms")
+    if elapsed is not None and (not isinstance(elapsed, int | float) or isinstance(elapsed, bool)
+                                or not 0 <= elapsed < 86_400_000):
+        return "response_time_ms must be a number of milliseconds"
+    return question, value, key, None if elapsed is None else int(elapsed)
 
 
 @api.post("/answers")
 def save_answer():
     """Save one answer: ``{trial_id, question, value, idempotency_key, response_time_ms}``.
 
-    The hot path of the survey, so it runs a handful of Core statements in one short transaction: read
+    The hot path of the survey, so it runs a few prepared Core statements in one short transaction: read
     the participant's state and the trial, insert-or-nothing on the unique key, and only when a row was
     there already compare keys and values (update + audit row on a change).
     """
-    s = db.session()
-    connection = s.connection()  # Core all the way: no ORM identity map for a few rows
+    connection = db.session().connection()  # Core all the way: no ORM identity map for a few rows
     participant_id = session.get("participant_id")
-    person = connection.execute(select(*ANSWERING).where(Participant.id == participant_id)).first() if participant_id else None
+    person = connection.execute(PERSON_STATE, {"person": participant_id}).first() if participant_id else None
     if not may_take_part(person):
         abort(404)
     if next_step(person) != ".trial":
@@ -77,49 +103,34 @@ def save_answer():
     trial_id = data.get("trial_id")
     trial = None
     if isinstance(trial_id, int) and not isinstance(trial_id, bool):
-        trial = connection.execute(select(Trial.id, Trial.kind).where(Trial.id == trial_id,
-                                                             Trial.participant_id == person.id)).first()
+        trial = connection.execute(OWN_TRIAL, {"trial": trial_id, "person": person.id}).first()
     if trial is None:
         return bad_request("trial_id is not a trial assigned to you")
-    questions = questions_of(trial.kind)
-    question, value, key = data.get("question"), data.get("value"), data.get("idempotency_key")
-    if question not in questions:
-        return bad_request(f"question must be one of {', '.join(questions)} for this trial")
-    allowed = CHOICES.get(question, LIKERT)
-    if not isinstance(value, int) or isinstance(value, bool) or value not in allowed:
-        return bad_request(f"value must be an integer from {allowed[0]} to {allowed[-1]}")
-    if not isinstance(key, str) or not IDEMPOTENCY_KEY.fullmatch(key):
-        return bad_request("idempotency_key must be 8–64 letters, digits, '-' or '_'")
-    elapsed = data.get("response_time_ms")
-    if elapsed is not None and (not isinstance(elapsed, int | float) or isinstance(elapsed, bool)
-                                or not 0 <= elapsed < 86_400_000):
-        return bad_request("response_time_ms must be a number of milliseconds")
-    elapsed = None if elapsed is None else int(elapsed)
+    checked = _checked_answer(data, trial.kind)
+    if isinstance(checked, str):
+        return bad_request(checked)
+    question, value, key, elapsed = checked
 
     now = datetime.now(UTC)
-    where = (Response.participant_id == person.id, Response.trial_id == trial.id, Response.question == question)
-    inserted = connection.execute(
-        _insert(connection.dialect.name)(Response)
-        .values(participant_id=person.id, trial_id=trial.id, question=question, value=value, idempotency_key=key,
-                response_time_ms=elapsed, created_at=now, updated_at=now)
-        .on_conflict_do_nothing(index_elements=RESPONSE_KEY)).rowcount == 1
+    same = {"person": person.id, "trial": trial.id, "asked": question}
+    inserted = connection.execute(INSERT_IF_NEW[connection.dialect.name],
+                                  {**same, "answer": value, "key": key, "elapsed": elapsed, "now": now}).rowcount == 1
     if inserted and person.started_at is None:
-        connection.execute(update(Participant).where(Participant.id == person.id, Participant.started_at.is_(None))
-                  .values(started_at=now))
+        connection.execute(MARK_STARTED, {"person": person.id, "now": now})
     if not inserted:
-        existing = connection.execute(select(Response.value, Response.idempotency_key).where(*where).with_for_update()).one()
-        if existing.idempotency_key != key:  # a new answer, not a retry of the saved one
-            if existing.value != value:
-                connection.execute(insert(ResponseAudit).values(participant_id=person.id, trial_id=trial.id, question=question,
-                                                       old_value=existing.value, new_value=value,
-                                                       idempotency_key=key, at=now))
+        saved = connection.execute(SAVED_ANSWER, same).one()
+        if saved.idempotency_key == key:  # a retry of the saved answer
+            value = saved.value
+        else:
+            if saved.value != value:
+                connection.execute(insert(ResponseAudit).values(
+                    participant_id=person.id, trial_id=trial.id, question=question, old_value=saved.value,
+                    new_value=value, idempotency_key=key, at=now))
             changes = {"value": value, "idempotency_key": key, "updated_at": now}
             if elapsed is not None:
                 changes["response_time_ms"] = elapsed
-            connection.execute(update(Response).where(*where).values(**changes))
-        else:
-            value = existing.value
-    s.commit()
+            connection.execute(update(Response).where(*SAME_ANSWER).values(**changes), same)
+    db.session().commit()
     return jsonify(saved=True, trial_id=trial.id, question=question, value=value)
 
 
