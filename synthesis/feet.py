@@ -26,6 +26,7 @@ from .cycle import normalize_quaternions
 HEIGHT_TOL = 0.03
 SPEED_TOL = 0.5
 FADE_S = 0.1
+PLANT_PASSES = 2
 MAX_PIN_OFFSET = 0.08  # m: larger corrections are not skate clean-up but a wrong contact; left alone
 SIDES = ("left", "right")
 
@@ -244,9 +245,19 @@ def on_floor(motion: Motion) -> Motion:
     return motion.copy(root_positions=root)
 
 
-def plant_feet(motion: Motion, height_tol: float = HEIGHT_TOL, speed_tol: float = SPEED_TOL) -> Motion:
-    """The motion with its stance feet pinned by leg IK (rotational motions with hips, knees, ankles). The
-    legs are independent chains below the pelvis, so both are solved from one forward kinematics pass."""
+def plant_feet(motion: Motion, height_tol: float = HEIGHT_TOL, speed_tol: float = SPEED_TOL,
+               passes: int = PLANT_PASSES) -> Motion:
+    """The motion with its stance feet pinned by leg IK (rotational motions with hips, knees, ankles).
+    Each pass detects contacts on the previous pass's result, so the second also holds the frames that the
+    first slowed into contact around lift-off (where a blend of unlike walks would otherwise slip)."""
+    for _ in range(passes):
+        motion = _plant_once(motion, height_tol, speed_tol)
+    return motion
+
+
+def _plant_once(motion: Motion, height_tol: float, speed_tol: float) -> Motion:
+    """One planting pass; the legs are independent chains below the pelvis, so both are solved from one
+    forward kinematics pass."""
     sk = motion.skeleton
     index = foot_points(motion)
     positions = motion.world_positions()
