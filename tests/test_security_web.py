@@ -1,0 +1,239 @@
+"""Hostile input to the web app, one test per rule (each listed by ``make reliability``): path traversal in
+video and static URLs and in uploaded file names, HTML/JS in participant codes, study texts and file names
+(escaped everywhere, no inline script, CSP forbids it), mislabelled uploads, answers and form values out of
+range, of the wrong type or for another participant's trial (400 and nothing stored), IDOR on trials."""
+
+from __future__ import annotations
+
+import io
+import re
+from html.parser import HTMLParser
+from pathlib import Path
+
+import pytest
+from sqlalchemy import func, select
+from study_support import build_study, csrf_of, enter, make_config
+
+from study import create_app, db, operations
+from study.models import Participant, Response, Study, Trial
+
+XSS = '<script>alert("gw")</script><img src=x onerror=alert(1)>'
+TRAVERSALS = ("../../../../etc/passwd", "..%2f..%2f..%2fetc%2fpasswd", "%2e%2e/%2e%2e/%2e%2e/etc/passwd",
+              "%2e%2e%2f%2e%2e%2fetc%2fpasswd", "....//....//etc/passwd", "%252e%252e%252fetc%252fpasswd",
+              "..\\..\\..\\etc\\passwd", "/etc/passwd", "%00../../etc/passwd")
+
+
+@pytest.fixture
+def app(tmp_path):
+    return create_app(make_config(tmp_path))
+
+
+@pytest.fixture
+def links(app):
+    return build_study(app, [("A", "female"), ("B", "female"), ("C", "female")], n_2afc_pairs=1)[1]
+
+
+def url(app, endpoint: str, **values) -> str:
+    with app.test_request_context():
+        from flask import url_for
+
+        return url_for(endpoint, **values)
+
+
+def researcher(app):
+    client = app.test_client()
+    with app.app_context():
+        operations.create_admin(db.session(), "mallory-check", "a long enough password")
+    login = url(app, "researcher.login")
+    token = csrf_of(client.get(login).text)
+    assert client.post(login, data={"username": "mallory-check", "password": "a long enough password",
+                                    "csrf_token": token}).status_code == 302
+    return client
+
+
+def stored_answers(app) -> int:
+    with app.app_context():
+        return db.session().scalar(select(func.count()).select_from(Response))
+
+
+def trial_of(app, code: str, kind: str = "pair") -> Trial:
+    with app.app_context():
+        person = db.session().scalar(select(Participant).where(Participant.code == code))
+        return next(t for t in person.trials if t.kind == kind)
+
+
+class _ScriptFinder(HTMLParser):
+    """Collects what would run as inline script: <script> without src, on* handlers, javascript: URLs."""
+
+    def __init__(self):
+        super().__init__()
+        self.found: list[str] = []
+
+    def handle_starttag(self, tag: str, attrs: list) -> None:
+        names = dict(attrs)
+        if tag == "script" and not names.get("src"):
+            self.found.append("inline <script>")
+        self.found += [f"{tag} {name}=" for name, _ in attrs if name.startswith("on")]
+        self.found += [f"{tag} {name}=javascript:" for name, value in attrs
+                       if (value or "").strip().lower().startswith("javascript:")]
+
+
+def no_inline_script(html: str) -> None:
+    """Pages load scripts from files only (the CSP would block anything else; here the markup is checked)."""
+    finder = _ScriptFinder()
+    finder.feed(html)
+    assert finder.found == []
+
+
+def test_path_traversal_in_video_and_static_urls(app, links):
+    client = app.test_client()
+    enter(client, links["A"])
+    for attack in TRAVERSALS:
+        for prefix in ("/p/video/", "/static/", "/p/"):
+            response = client.get(prefix + attack, follow_redirects=True)  # /static//etc → /static/etc
+            assert response.status_code in (400, 404), (prefix, attack, response.status_code)
+            assert b"root:" not in response.data and b"import" not in response.data
+
+
+def test_path_traversal_in_uploaded_file_names_stays_in_the_data_folder(app, links, tmp_path, shared_data):
+    client = researcher(app)
+    with app.app_context():
+        s = db.session()
+        study = operations.create_study(s, {"name": "uploads"})
+        operations.import_participants(s, study, "code,gender\nW1,male\n", "p.csv")
+        person_id, study_id = study.participants[0].id, study.id
+    page = url(app, "researcher.study_page", study_id=study_id)
+    walk = (shared_data / "mocap/cmu_mb_bvh_01-09/07_01.bvh").read_bytes()
+    response = client.post(url(app, "researcher.upload_walk", study_id=study_id, participant_id=person_id),
+                           data={"csrf_token": csrf_of(client.get(page).text),
+                                 "walk": (io.BytesIO(walk), "../../../../../tmp/gaitweb-escape.bvh")},
+                           content_type="multipart/form-data")
+    assert response.status_code == 200
+    assert not Path("/tmp/gaitweb-escape.bvh").exists()
+    with app.app_context():
+        stored = Path(db.session().get(Participant, person_id).walk_path).resolve()
+    assert stored.is_relative_to(Path(app.config["DATA_DIR"]).resolve()) and ".." not in stored.parts
+    with app.app_context(), pytest.raises(operations.ParticipantImportError, match="glb"):
+        operations.import_participants(db.session(), db.session().get(Study, study_id),
+                                       "code,gender,glb\nW2,male,../../../../etc/passwd\n", "p.csv")
+
+
+def test_html_in_codes_study_texts_and_file_names_is_escaped_everywhere(app, tmp_path):
+    client = researcher(app)
+    with app.app_context():
+        s = db.session()
+        study = operations.create_study(s, {"name": f"Study {XSS}", "consent_text": f"Consent {XSS}",
+                                            "instructions_text": f"Watch {XSS}"})
+        operations.import_participants(s, study, f'code,gender\n"{XSS}",female\nB2,female\n', "p.csv")
+        study_id = study.id
+        token_url = operations.issue_invitations(s, study, "")[0]["url"]
+    page = client.get(url(app, "researcher.study_page", study_id=study_id))
+    bad_csv = client.post(url(app, "researcher.import_participants", study_id=study_id),
+                          data={"csrf_token": csrf_of(page.text),
+                                "csv": (io.BytesIO(b"code,gender\nX,unknown\n"), f"{XSS}.csv")},
+                          content_type="multipart/form-data")
+    dashboard = client.get(url(app, "researcher.dashboard"))
+    participant = app.test_client()
+    consent = participant.get(token_url, follow_redirects=True)
+    pages = {"study page": page, "import error": bad_csv, "dashboard": dashboard, "consent": consent}
+    assert bad_csv.status_code == 400
+    for name, response in pages.items():
+        html = response.text
+        assert "<script>alert" not in html and "<img src=x" not in html, name
+        no_inline_script(html)
+    assert "&lt;script&gt;alert(" in page.text and "&lt;script&gt;alert(" in consent.text
+    assert "&lt;script&gt;alert(" in bad_csv.text  # the file name, escaped
+
+
+def test_csp_forbids_inline_script_on_every_kind_of_response(app, links):
+    client = app.test_client()
+    enter(client, links["A"])
+    answers = client.post("/api/answers", json={})  # no CSRF token: an API error
+    responses = {"trial": client.get("/p/trial"), "api error": answers, "not found": client.get("/p/nothing-here"),
+                 "login": app.test_client().get(url(app, "researcher.login"))}
+    for name, response in responses.items():
+        policy = response.headers.get("Content-Security-Policy", "")
+        script_src = re.search(r"script-src ([^;]*)", policy) or re.search(r"default-src ([^;]*)", policy)
+        assert script_src and script_src.group(1).split() == ["'self'"], (name, policy)
+        assert "frame-ancestors 'none'" in policy and "object-src 'none'" in policy, name
+        if response.mimetype == "text/html":
+            no_inline_script(response.text)
+
+
+def test_mislabelled_upload_is_refused_with_a_clear_error(app, tmp_path):
+    client = researcher(app)
+    with app.app_context():
+        s = db.session()
+        study = operations.create_study(s, {"name": "labels"})
+        operations.import_participants(s, study, "code,gender\nM1,male\n", "p.csv")
+        person_id, study_id = study.participants[0].id, study.id
+    png = b"\x89PNG\r\n\x1a\n" + bytes(range(256)) * 8
+    page = url(app, "researcher.study_page", study_id=study_id)
+    for name in ("walk.bvh", "walk.csv", "walk.amc", "walk.json"):
+        response = client.post(url(app, "researcher.upload_walk", study_id=study_id, participant_id=person_id),
+                               data={"csrf_token": csrf_of(client.get(page).text), "walk": (io.BytesIO(png), name)},
+                               content_type="multipart/form-data")
+        assert response.status_code == 400 and name in response.text, name
+    csv_png = client.post(url(app, "researcher.import_participants", study_id=study_id),
+                          data={"csrf_token": csrf_of(client.get(page).text), "csv": (io.BytesIO(png), "people.csv")},
+                          content_type="multipart/form-data")
+    assert csv_png.status_code == 400 and "people.csv" in csv_png.text
+    with app.app_context():
+        assert db.session().get(Participant, person_id).walk_path is None
+        assert db.session().scalar(select(func.count()).select_from(Participant)) == 1
+
+
+BAD_ANSWERS = [
+    {"question": "q1", "value": 0}, {"question": "q1", "value": 8}, {"question": "q1", "value": -3},
+    {"question": "q1", "value": "4"}, {"question": "q1", "value": 4.5}, {"question": "q1", "value": True},
+    {"question": "q1", "value": None}, {"question": "q1", "value": [4]}, {"question": "q1", "value": 10**30},
+    {"question": "q3", "value": 4}, {"question": None, "value": 4}, {"question": "q1", "value": 4, "trial_id": "1"},
+    {"question": "q1", "value": 4, "trial_id": 10**12}, {"question": "q1", "value": 4, "trial_id": None},
+    {"question": "q1", "value": 4, "idempotency_key": "short"}, {"question": "q1", "value": 4, "idempotency_key": 12345678},
+    {"question": "q1", "value": 4, "idempotency_key": "<script>x</script>"},
+    {"question": "q1", "value": 4, "response_time_ms": -1}, {"question": "q1", "value": 4, "response_time_ms": "fast"},
+]
+
+
+def test_answers_out_of_range_of_wrong_type_or_for_others_trials_store_nothing(app, links):
+    client = app.test_client()
+    token = enter(client, links["A"])
+    mine, theirs = trial_of(app, "A"), trial_of(app, "B")
+    for bad in BAD_ANSWERS:
+        body = {"trial_id": mine.id, "idempotency_key": "valid-key-123", **bad}
+        response = client.post("/api/answers", json=body, headers={"X-CSRFToken": token})
+        assert response.status_code == 400, bad
+        assert response.is_json and response.json["message"], bad
+    for body in ([1, 2], "text", 42):
+        assert client.post("/api/answers", json=body, headers={"X-CSRFToken": token}).status_code == 400
+    idor = client.post("/api/answers", json={"trial_id": theirs.id, "question": "q1", "value": 4,
+                                             "idempotency_key": "idor-attempt"}, headers={"X-CSRFToken": token})
+    assert idor.status_code == 400
+    assert client.post("/api/events", json={"trial_id": theirs.id, "event": "played"},
+                       headers={"X-CSRFToken": token}).status_code == 400
+    assert stored_answers(app) == 0
+
+
+def test_demographics_out_of_range_or_wrong_type_store_nothing(app, links):
+    client = app.test_client()
+    page = client.get(links["A"].replace("http://localhost", ""), follow_redirects=True)
+    token = csrf_of(page.text)
+    client.post("/p/consent", data={"consent": "agree", "csrf_token": token})
+    for form in ({"gender": "female", "age": "abc"}, {"gender": "female", "age": "-5"}, {"gender": "female", "age": "999"},
+                 {"gender": XSS, "age": "30"}, {"gender": "female", "age": "3.5"}, {"gender": "female", "age": "1e2"}):
+        response = client.post("/p/demographics", data={**form, "csrf_token": token})
+        assert response.status_code == 400, form
+        no_inline_script(response.text)
+    with app.app_context():
+        person = db.session().scalar(select(Participant).where(Participant.code == "A"))
+        assert person.reported_gender is None and person.reported_age is None
+
+
+def test_trials_and_videos_of_others_are_404(app, links):
+    client = app.test_client()
+    enter(client, links["A"])
+    theirs = trial_of(app, "B")
+    assert client.get(f"/p/video/{theirs.id}").status_code == 404
+    assert client.get("/p/trial?position=9999").status_code == 404
+    assert client.get("/p/trial?position=-1").status_code == 404
+    assert app.test_client().get("/p/trial").status_code == 404  # no session
