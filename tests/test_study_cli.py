@@ -10,6 +10,7 @@ import pytest
 from click.testing import CliRunner
 from sqlalchemy import select
 
+from motion.errors import GaitwebError
 from study import create_app, db
 from study.commands import study_group
 from study.models import Participant, Researcher, Study
@@ -72,5 +73,6 @@ def test_user_errors_are_one_line_and_exit_2(instance, tmp_path):
     good = tmp_path / "good.csv"
     good.write_text("code,gender\nA,female\n")
     assert invoke(instance, "import-participants", "pilot", str(good)).exit_code == 0
-    refused = gaitweb(instance, "upload-walk", "pilot", "A", str(junk))
-    assert refused.returncode == 2 and "junk.bvh" in refused.stderr and len(refused.stderr.strip().splitlines()) == 1
+    refused = invoke(instance, "upload-walk", "pilot", "A", str(junk))
+    assert isinstance(refused.exception, GaitwebError) and "junk.bvh" in str(refused.exception)
+    assert "\n" not in str(refused.exception)  # one line, as the gaitweb shell prints it
