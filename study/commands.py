@@ -1,4 +1,4 @@
-"""Command-line commands of the study wing: ``gaitweb study …`` and ``gaitweb serve``.
+"""Command-line commands of the study wing: ``gaitweb study …`` and ``gaitweb serve`` (``demo``: study/demo.py).
 
 Every command works on the app's database (instance folder, or ``GAITWEB_DATABASE_URL``); user errors
 are ``GaitwebError``s, which the ``gaitweb`` shell prints on one line with exit code 2.
@@ -16,7 +16,7 @@ from sqlalchemy.engine import make_url
 from motion.errors import GaitwebError
 
 from . import db, exports, jobs, operations
-from .models import Job, Participant, Researcher, Study
+from .models import Participant, Study
 
 
 def _app(instance: str | None):
@@ -198,91 +198,4 @@ def serve(port: int, instance: str | None) -> None:
     app.run(host="127.0.0.1", port=port, threaded=True)
 
 
-DEMO_STUDY = "demo"
-
-
-@click.command("demo")
-@click.option("--dir", "folder", type=click.Path(file_okay=False, path_type=Path), default=Path("gaitweb-demo"),
-              show_default=True, help="Instance folder of the demo (reused when run again)")
-@click.option("--participants", type=click.IntRange(2, 40), default=6, show_default=True,
-              help="Procedural walkers, half of each gender")
-@click.option("--motions", type=click.Path(exists=True, file_okay=False, path_type=Path),
-              help="Use the walks in this folder (*.bvh, genders alternating) instead of procedural walkers")
-@click.option("--serve/--no-serve", default=True, show_default=True)
-@click.option("--port", type=int, default=5000, show_default=True)
-def demo(folder: Path, participants: int, motions: Path | None, serve: bool, port: int) -> None:
-    """Build a demo study (walks, avatars, rendered stimuli, an admin account, links) and serve it."""
-    import secrets
-    import threading
-    import time
-
-    from motion import io, walker
-
-    from .app import create_app
-
-    app = create_app({"INSTANCE_PATH": str(folder.resolve()), "RESUME_JOBS": False})
-    with app.app_context():
-        s = db.session()
-        if not s.scalar(select(Researcher.id)):
-            password = secrets.token_urlsafe(12)
-            operations.create_admin(s, "admin", password)
-            click.echo(f"researcher account: admin / {password}   (shown once)")
-        study = s.scalar(select(Study).where(Study.name == DEMO_STUDY))
-        if study is None:
-            study = operations.create_study(s, {"name": DEMO_STUDY, "seed": 1, "n_2afc_pairs": 2, "cycles_per_clip": 2,
-                                                "catch_trials": 1, "completion_code": "GAITWEB-DEMO"})
-            walks = _demo_walks(Path(app.config["DATA_DIR"]) / "demo-walks", participants, motions, io, walker)
-            rows = "code,gender,age\n" + "".join(f"{code},{gender},30\n" for code, gender, _ in walks)
-            operations.import_participants(s, study, rows, "demo participants")
-            by_code = {p.code: p for p in study.participants}
-            for code, _, path in walks:
-                report = operations.attach_walk(s, by_code[code], path, Path(app.config["DATA_DIR"]))
-                click.echo(f"{code}: {report['cycles']} gait cycles, {report['duration_s']} s")
-        n_trials = operations.plan(s, study)
-        job = jobs.create_stimuli_job(s, study)
-        job_id, study_id = job.id, study.id
-    click.echo(f"{n_trials} trials; rendering the missing pair videos…")
-    runner = threading.Thread(target=jobs.run, args=(app, job_id))
-    runner.start()
-    shown = None
-    while runner.is_alive():
-        runner.join(2)
-        with app.app_context():
-            state = db.session().get(Job, job_id)
-            if (state.done, state.total) != shown:
-                shown = (state.done, state.total)
-                click.echo(f"  {state.done}/{state.total} videos", err=True)
-    with app.app_context():
-        s = db.session()
-        state = s.get(Job, job_id)
-        if state.status != "done":
-            raise GaitwebError(f"demo stimuli: {state.message or state.status}")
-        base = f"http://127.0.0.1:{port}"
-        for row in operations.issue_invitations(s, s.get(Study, study_id), base):
-            click.echo(f"participant {row['code']}: {row['url']}")
-    click.echo(f"researcher dashboard: http://127.0.0.1:{port}/researcher/")
-    if serve:
-        time.sleep(0.1)
-        app.run(host="127.0.0.1", port=port, threaded=True)
-
-
-def _demo_walks(folder: Path, n: int, motions: Path | None, io, walker) -> list[tuple[str, str, Path]]:
-    """(code, gender, walk file) of the demo's participants: given BVH files, or procedural walkers."""
-    genders = ("female", "male")
-    if motions is not None:
-        files = sorted(motions.glob("*.bvh"))[:n]
-        if len(files) < 2:
-            raise GaitwebError(f"{motions}: fewer than 2 .bvh walks")
-        return [(f.stem, genders[i % 2], f) for i, f in enumerate(files)]
-    folder.mkdir(parents=True, exist_ok=True)
-    walks = []
-    for i in range(n):
-        gender = genders[i % 2]
-        path = folder / f"W{i + 1:02d}.bvh"
-        if not path.exists():
-            io.save_bvh(walker.generate_walker(100 + i, gender=gender, duration_s=5.0), path)
-        walks.append((path.stem, gender, path))
-    return walks
-
-
-commands: list[click.Command] = [study_group, serve, demo]
+commands: list[click.Command] = [study_group, serve]
