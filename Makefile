@@ -41,7 +41,7 @@ lint: setup
 	$(VENV)/bin/ruff check .
 
 reliability: setup
-	$(VENV)/bin/python -m bench.reliability
+	$(VENV)/bin/python -m bench.reliability $(RELIABILITY_ARGS)
 
 bench: setup
 	for b in motion analysis synthesis render serve; do $(VENV)/bin/python bench/$$b.py; done

@@ -18,6 +18,7 @@ import json
 import os
 import re
 import resource
+import shutil
 import signal
 import struct
 import subprocess
@@ -407,6 +408,8 @@ def fuzz_reader(name: str, cases: int, budget_s: float, seed: int = 0, keep: Pat
                               "trace": child.stderr[-2000:]}]}
     stats = json.loads(out.read_text())
     stats["scratch"] = str(scratch)
+    if not stats["failures"]:
+        shutil.rmtree(scratch, ignore_errors=True)  # failing cases are kept for replay, the rest is not
     return stats
 
 
