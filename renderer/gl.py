@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import os
 import sys
+import threading
 from pathlib import Path
 from types import ModuleType
 
@@ -36,7 +37,7 @@ def platform() -> str:
 
 
 _pyrender: ModuleType | None = None
-_renderers: dict[tuple[int, int], object] = {}
+_renderers: dict[tuple[int, int], SharedRenderer] = {}
 
 
 def pyrender_module() -> ModuleType:
@@ -61,7 +62,38 @@ def pyrender_module() -> ModuleType:
 SHADER_DIR = Path(__file__).parent / "shaders"
 
 
-def offscreen_renderer(width: int, height: int):
+class SharedRenderer:
+    """The process's ``OffscreenRenderer`` for one frame size, safe to use from several threads.
+
+    A GL context is current in one thread at a time (EGL answers EGL_BAD_ACCESS otherwise, e.g. when a
+    study's render job ran in a worker thread and the main thread renders next), so renders are
+    serialized by a lock and the context is released after each one.
+    """
+
+    def __init__(self, renderer):
+        self._renderer = renderer
+        self._lock = threading.Lock()
+
+    def render(self, scene, *args, **kwargs):
+        with self._lock:
+            try:
+                return self._renderer.render(scene, *args, **kwargs)
+            finally:
+                self.release()
+
+    def release(self) -> None:
+        """Leave the context current in no thread (pyrender's EGL ``make_uncurrent`` does nothing)."""
+        gl_platform = self._renderer._platform
+        display = getattr(gl_platform, "_egl_display", None)
+        if display is None:
+            gl_platform.make_uncurrent()
+            return
+        from OpenGL.EGL import EGL_NO_CONTEXT, EGL_NO_SURFACE, eglMakeCurrent
+
+        eglMakeCurrent(display, EGL_NO_SURFACE, EGL_NO_SURFACE, EGL_NO_CONTEXT)
+
+
+def offscreen_renderer(width: int, height: int) -> SharedRenderer:
     """The process's renderer for this frame size, created on first use and never deleted. Its mesh
     program is gaitweb's per-vertex soft diffuse shader (renderer/shaders): pyrender's per-pixel PBR made
     llvmpipe fragment-bound (about 20 fps at 640×360, over 2× faster with per-vertex lighting)."""
@@ -71,7 +103,8 @@ def offscreen_renderer(width: int, height: int):
         try:
             renderer = pyrender.OffscreenRenderer(*key)
             renderer._renderer._program_cache = pyrender.shader_program.ShaderProgramCache(shader_dir=str(SHADER_DIR))
-            _renderers[key] = renderer
+            _renderers[key] = SharedRenderer(renderer)
+            _renderers[key].release()
         except Exception as err:
             chosen = platform()
             raise OpenGLUnavailableError(
