@@ -283,3 +283,15 @@ def test_gl_check_and_platform_choice(monkeypatch):
     out = subprocess.run([sys.executable, "-c", "from study.cli import main; main()", "render", "check"],
                          capture_output=True, text=True, timeout=300, env={**os.environ, "GAITWEB_GL": "osmesa"})
     assert out.returncode == 0 and "osmesa" in out.stdout, out.stderr
+
+
+def test_dask_scheduler_renders_into_the_shared_cache(tmp_path):
+    distributed = pytest.importorskip("distributed")  # the `cluster` extra; the test extra installs it
+    manifest = load_manifest(small_manifest(tmp_path, n_per_gender=2))
+    jobs = manifest.jobs()[:2]
+    with distributed.LocalCluster(n_workers=1, threads_per_worker=1, processes=True, host="127.0.0.1",
+                                  dashboard_address=None) as cluster:
+        done = render_study_stimuli(jobs, manifest.cache_dir, scheduler=cluster.scheduler_address)
+    assert len(done) == 2 and all(s.rendered and probe(s.video)["codec"] == "h264" for s in done)
+    again = render_study_stimuli(jobs, manifest.cache_dir, workers=1)  # the same cache, seen locally
+    assert not any(s.rendered for s in again)
