@@ -401,7 +401,10 @@ def _read_csv(path: Path) -> tuple[pd.DataFrame, list[str]]:
     except csv.Error:
         delimiter = ","
     reader = csv.reader(io.StringIO(text), delimiter=delimiter)
-    header = [name.strip() for name in next(reader)]
+    try:
+        header = [name.strip() for name in next(reader)]
+    except csv.Error as err:
+        raise ResponsesError(f"{path}:1: {err}") from None
     repeated = sorted({name for name in header if name and header.count(name) > 1})
     if repeated:
         raise ResponsesError(f"{path}:1: column(s) {', '.join(map(repr, repeated))} appear more than once")

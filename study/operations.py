@@ -123,6 +123,7 @@ def import_participants(db: Session, study: Study, text: str, source: str, base:
         reader = csv.DictReader(io.StringIO(text.lstrip("\ufeff")))
         header = [COLUMN_ALIASES.get(h.strip().lower(), h.strip().lower()) for h in reader.fieldnames or []]
         reader.fieldnames = header
+        records = list(reader)
     except csv.Error as err:
         raise ParticipantImportError(source, [f"not a CSV file ({err})"]) from None
     errors = [f"header: missing column {c!r}" for c in ("code", "gender") if c not in header]
@@ -134,7 +135,7 @@ def import_participants(db: Session, study: Study, text: str, source: str, base:
     platform_ids = set(db.scalars(select(Participant.platform_id).where(Participant.study_id == study.id)))
     seen: set[str] = set()
     new: list[Participant] = []
-    for line, raw in enumerate(reader, start=2):
+    for line, raw in enumerate(records, start=2):
         row = {k.strip(): (v or "").strip() for k, v in raw.items() if k is not None}
         if None in raw:
             errors.append(f"line {line}: more fields than columns")

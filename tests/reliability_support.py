@@ -8,7 +8,8 @@ huge or negative numbers in place of integers (giant ``Frames:`` counts, accesso
 Every case must end in a ``GaitwebError`` (or succeed); anything else, a case running past its timeout or
 the child dying (memory limit, crash) is a failure.
 
-Run a reader's fuzzing directly: ``python tests/reliability_support.py fuzz bvh --cases 200 --budget 20``.
+Run a reader's fuzzing directly: ``python tests/reliability_support.py fuzz bvh --cases 200 --budget 20``;
+replay a kept case: ``python tests/reliability_support.py replay kinect-text /tmp/gaitweb-fuzz-…/failures/….txt``.
 """
 
 from __future__ import annotations
@@ -413,9 +414,40 @@ def fuzz_reader(name: str, cases: int, budget_s: float, seed: int = 0, keep: Pat
     return stats
 
 
+def replay(name: str, case: Path) -> dict:
+    """Feed one file to a reader in a memory-limited child (a kept failing case, or a regression test's)."""
+    command = [sys.executable, str(Path(__file__).resolve()), "replay", name, str(case)]
+    env = {**os.environ, "OPENBLAS_NUM_THREADS": "1", "OMP_NUM_THREADS": "1"}
+    child = subprocess.run(command, cwd=ROOT, env=env, preexec_fn=limit_memory, capture_output=True, text=True,
+                           timeout=CASE_TIMEOUT_S + 60)
+    if child.returncode != 0:
+        return {"outcome": "died", "error": child.stderr[-2000:]}
+    return json.loads(child.stdout)
+
+
+def _replay_here(name: str, case: Path) -> dict:
+    from motion.errors import GaitwebError
+
+    started = time.monotonic()
+    try:
+        with time_limit(CASE_TIMEOUT_S):
+            READERS[name].read(case, case.parent)
+        outcome, error = "accepted", ""
+    except GaitwebError as err:
+        outcome, error = "refused", str(err)
+    except CaseTimeout:
+        outcome, error = "failure", f"no answer within {CASE_TIMEOUT_S:g} s"
+    except BaseException as err:  # noqa: BLE001 — reported, this is what a replay looks for
+        outcome, error = "failure", "".join(traceback.format_exception_only(err)).strip()
+    return {"outcome": outcome, "error": error, "seconds": time.monotonic() - started}
+
+
 def _main() -> None:
-    parser = argparse.ArgumentParser(description="fuzz one gaitweb file reader in this process")
+    parser = argparse.ArgumentParser(description="fuzz one gaitweb file reader in this process, or replay a case")
     sub = parser.add_subparsers(dest="command", required=True)
+    again = sub.add_parser("replay")
+    again.add_argument("reader", choices=sorted(READERS))
+    again.add_argument("case", type=Path)
     fuzz = sub.add_parser("fuzz")
     fuzz.add_argument("reader", choices=sorted(READERS))
     fuzz.add_argument("--cases", type=int, default=200)
@@ -425,6 +457,9 @@ def _main() -> None:
     fuzz.add_argument("--out", type=Path)
     args = parser.parse_args()
     sys.path.insert(0, str(ROOT))
+    if args.command == "replay":
+        print(json.dumps(_replay_here(args.reader, args.case)))
+        return
     scratch = args.scratch or Path(tempfile.mkdtemp(prefix=f"gaitweb-fuzz-{args.reader}-"))
     stats = fuzz_in_process(READERS[args.reader], args.cases, args.budget, args.seed, scratch)
     text = json.dumps(stats, indent=1)

@@ -21,6 +21,7 @@ from reliability_support import (
     glb_join,
     glb_split,
     limit_memory,
+    replay,
     time_limit,
 )
 
@@ -130,3 +131,31 @@ def test_glb_node_cycle_is_refused_not_a_hang(shared_data, tmp_path):
     path = _glb_with(shared_data, tmp_path, cycle)
     with time_limit(10), pytest.raises(GaitwebError, match="cycle"):
         load_glb(path)
+
+
+def _long_text(tmp_path: Path, shared_data: Path, label: str) -> Path:
+    """The first frames of a real Joint;x;y;z recording with one joint's name replaced by ``label``."""
+    lines = (shared_data / "kinect/andersson_kinectgait/Person001/1.txt").read_text().splitlines()[:25 * 60]
+    lines[3] = label + lines[3][lines[3].index(";"):]
+    path = tmp_path / "long.txt"
+    path.write_text("\n".join(lines) + "\n")
+    return path
+
+
+def test_kinect_text_with_a_giant_joint_name_is_refused_fast_in_bounded_memory(tmp_path, shared_data):
+    """The vectorized reader once made a fixed-width array of every label as wide as the longest one
+    (1500 lines × an 800 kB name: 4.5 GiB, and 11 s at 390 kB)."""
+    result = replay("kinect-text", _long_text(tmp_path, shared_data, "Shoulder-Left" + "x" * 800_000))
+    assert result["outcome"] == "refused", result
+    assert result["seconds"] < 3
+
+
+@pytest.mark.parametrize("reader, header", [("responses-csv", "participant,reference,question,response,own_side"),
+                                            ("participants-csv", "code,gender")])
+def test_csv_fields_over_the_csv_modules_limit_are_refused(tmp_path, reader, header):
+    for where in ("header", "row"):
+        path = tmp_path / f"{where}.csv"
+        giant = '"' + "x" * 200_000 + '"'
+        path.write_text(f"{header},{giant}\n" if where == "header" else f"{header}\nA,{giant}\n")
+        result = replay(reader, path)
+        assert result["outcome"] == "refused", (where, result)

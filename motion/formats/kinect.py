@@ -490,8 +490,8 @@ def _parse_long_regular(lines: list[tuple[int, str]]) -> _Raw | None:
     real files); None for anything else, which the line-by-line reader then reports precisely."""
     split = [line.split(";") for _, line in lines]
     widths = {len(f) for f in split}
-    if len(widths) != 1 or not widths <= {4, 5}:
-        return None
+    if len(widths) != 1 or not widths <= {4, 5} or max(len(f[0]) for f in split) > 64:
+        return None  # a giant label would make a fixed-width array as wide as it for every line
     labels = np.array([f[0].strip() for f in split])
     try:
         numbers = np.array([f[1:] for f in split], dtype=np.float64)
