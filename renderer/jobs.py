@@ -24,6 +24,7 @@ adds the mirrored order) or an explicit list ``[{"avatar": "p01", "left": "p01",
 
 from __future__ import annotations
 
+import functools
 import json
 import os
 from collections.abc import Callable, Iterable
@@ -160,6 +161,21 @@ def _init_worker(mesa_threads: int) -> None:
     os.environ.setdefault("LP_NUM_THREADS", str(mesa_threads))
 
 
+def _portable_errors(task):
+    """Re-raise user errors as plain GaitwebError with the same message: subclasses with their own
+    ``__init__`` do not survive the pickling that carries them back from a worker process or Dask."""
+
+    @functools.wraps(task)
+    def run(*args):
+        try:
+            return task(*args)
+        except GaitwebError as err:
+            raise GaitwebError(str(err)) from None
+
+    return run
+
+
+@_portable_errors
 def _render_clip_task(job: ClipJob, key: str, cache_root: str) -> tuple[str, bool]:
     cache = ClipCache(cache_root)
     if cache.has(key):
@@ -170,6 +186,7 @@ def _render_clip_task(job: ClipJob, key: str, cache_root: str) -> tuple[str, boo
     return key, True
 
 
+@_portable_errors
 def _render_pair_task(job: PairJob, key: str, left_key: str, right_key: str, cache_root: str) -> tuple[str, bool]:
     cache = ClipCache(cache_root)
     if cache.has(key):

@@ -222,6 +222,14 @@ def test_malformed_manifests_name_the_field(tmp_path, change, message):
         load_manifest(path)
 
 
+def test_a_worker_process_error_reaches_the_caller_intact(tmp_path, shared_data):
+    bvh = str(shared_data / "mocap" / "cmu_mb_bvh_01-09" / "07_01.bvh")  # two gait cycles: 40 cannot be cut
+    jobs = [ClipJob(bvh, "default", RenderSettings(width=96, height=64, fps=10.0, cycles=40)),
+            ClipJob(WALK_A, "default", RenderSettings(width=96, height=64, fps=10.0))]
+    with pytest.raises(GaitwebError, match="40 gait cycles"):
+        render_study_stimuli(jobs, tmp_path, workers=2)
+
+
 def test_missing_dask_is_a_clear_error(monkeypatch, tmp_path):
     monkeypatch.setitem(sys.modules, "dask.distributed", None)
     job = ClipJob(WALK_A, "default", SMALL)
