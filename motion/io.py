@@ -17,7 +17,7 @@ from os import PathLike
 from pathlib import Path
 
 from .errors import MotionFormatError
-from .formats import unit_scale
+from .formats import decode_text, unit_scale
 from .formats.asfamc import AsfSkeleton, read_amc, read_asf
 from .formats.bvh import format_bvh, read_bvh
 from .motion import Motion
@@ -147,13 +147,7 @@ def _head(path: Path) -> str:
             raw = fh.read(SNIFF_BYTES)
     except OSError as err:
         raise MotionFormatError(f"cannot read file: {err.strerror or err}", path) from err
-    if b"\x00" in raw:
-        raise MotionFormatError("binary content (NUL bytes), not a text motion file", path)
-    try:
-        text = raw.decode("utf-8-sig")
-    except UnicodeDecodeError as err:
-        text = raw[:err.start].decode("utf-8-sig") if err.start > len(raw) - 4 else raw.decode("latin-1")
-    return text.replace("\r\n", "\n").replace("\r", "\n")
+    return decode_text(raw, path, truncated=True)
 
 
 def _kinect():

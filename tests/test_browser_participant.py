@@ -4,10 +4,10 @@ then the researcher's export holds exactly those answers, recoded correctly for 
 
 from __future__ import annotations
 
-import shutil
 import threading
 
 import pytest
+from browser_support import chromium
 from sqlalchemy import select
 from study_support import build_study, make_config
 from werkzeug.serving import make_server
@@ -16,26 +16,13 @@ from study import create_app, db, exports
 from study.models import Participant, Study
 
 pytestmark = [pytest.mark.browser, pytest.mark.slow]
-CHROMIUM, DRIVER = "/usr/bin/chromium", "/usr/bin/chromedriver"
 
 
 @pytest.fixture
 def browser():
-    if not (shutil.which(CHROMIUM) and shutil.which(DRIVER)):
-        pytest.skip("Debian chromium and chromium-driver are not installed (make setup installs them)")
-    from selenium import webdriver
-    from selenium.webdriver.chrome.service import Service
-
-    options = webdriver.ChromeOptions()
-    options.binary_location = CHROMIUM
-    for flag in ("--headless=new", "--no-sandbox", "--disable-gpu", "--disable-background-networking",
-                 "--disable-component-update", "--autoplay-policy=no-user-gesture-required",
-                 "--window-size=420,900"):  # a phone-sized window: the scale must not scroll sideways
-        options.add_argument(flag)
-    driver = webdriver.Chrome(service=Service(DRIVER), options=options)
-    driver.set_page_load_timeout(30)
-    yield driver
-    driver.quit()
+    # a phone-sized window: the scale must not scroll sideways
+    with chromium("--window-size=420,900") as driver:
+        yield driver
 
 
 @pytest.fixture

@@ -4,11 +4,11 @@ HTTP from 127.0.0.1, muted, autoplaying, with its poster; ``ended`` must fire.""
 from __future__ import annotations
 
 import functools
-import shutil
 import threading
 from http.server import SimpleHTTPRequestHandler, ThreadingHTTPServer
 
 import pytest
+from browser_support import chromium
 
 from motion.walker import generate_walker
 from renderer.avatar import default_avatar
@@ -17,7 +17,6 @@ from renderer.scene import RenderSettings
 from renderer.video import probe
 
 pytestmark = [pytest.mark.browser, pytest.mark.render]
-CHROMIUM, DRIVER = "/usr/bin/chromium", "/usr/bin/chromedriver"
 PAGE = """<!doctype html><meta charset="utf-8"><title>pair</title>
 <video id="v" src="pair.mp4" poster="pair.png" muted autoplay playsinline preload="auto"></video>
 <script>
@@ -50,20 +49,8 @@ def site(tmp_path):
 
 @pytest.fixture
 def browser():
-    if not (shutil.which(CHROMIUM) and shutil.which(DRIVER)):
-        pytest.skip("Debian chromium and chromium-driver are not installed (make setup installs them)")
-    from selenium import webdriver
-    from selenium.webdriver.chrome.service import Service
-
-    options = webdriver.ChromeOptions()
-    options.binary_location = CHROMIUM
-    for flag in ("--headless=new", "--no-sandbox", "--disable-gpu", "--disable-background-networking",
-                 "--disable-component-update", "--autoplay-policy=no-user-gesture-required", "--mute-audio"):
-        options.add_argument(flag)
-    driver = webdriver.Chrome(service=Service(DRIVER), options=options)
-    driver.set_page_load_timeout(30)
-    yield driver
-    driver.quit()
+    with chromium("--mute-audio") as driver:
+        yield driver
 
 
 def test_pair_video_plays_to_its_end_in_chromium(site, browser):

@@ -46,12 +46,22 @@ def read_text(path: str | PathLike) -> str:
         raw = Path(path).read_bytes()
     except OSError as err:
         raise MotionFormatError(f"cannot read file: {err.strerror or err}", path) from err
+    return decode_text(raw, path)
+
+
+def decode_text(raw: bytes, path: str | PathLike, *, truncated: bool = False) -> str:
+    """Bytes of a text motion file as text: UTF-8 (BOM allowed), else Latin-1; NUL bytes are an error.
+
+    With ``truncated`` (the first bytes of a file) a UTF-8 character cut at the end is dropped rather
+    than taken for Latin-1.
+    """
     if b"\x00" in raw:
         raise MotionFormatError("binary content (NUL bytes), not a text motion file", path)
     try:
         text = raw.decode("utf-8-sig")
-    except UnicodeDecodeError:
-        text = raw.decode("latin-1")
+    except UnicodeDecodeError as err:
+        cut_at_end = truncated and err.start > len(raw) - 4
+        text = raw[:err.start].decode("utf-8-sig") if cut_at_end else raw.decode("latin-1")
     return normalize_newlines(text)
 
 
