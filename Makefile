@@ -44,7 +44,7 @@ reliability: setup
 	$(VENV)/bin/python -m bench.reliability $(RELIABILITY_ARGS)
 
 bench: setup
-	for b in motion analysis synthesis render serve; do $(VENV)/bin/python bench/$$b.py; done
+	for b in motion kinect gaitweb analysis synthesis render serve; do $(VENV)/bin/python bench/$$b.py || exit 1; done
 
 clean:
 	rm -rf $(VENV) .pytest_cache gaitweb-demo
