@@ -5,7 +5,7 @@ Printed: participants and answers under load, kills survived, answers lost (must
 0), fuzz cases tried per reader and failures (must be 0), and every check with PASS/FAIL. Exits 1 when
 anything failed. Everything runs on 127.0.0.1 in temporary folders, bounded in time.
 
-    .venv/bin/python -m bench.reliability            # full: ~10 min on 2 cores
+    .venv/bin/python -m bench.reliability            # full: about 2–4 min on 2 cores
     .venv/bin/python -m bench.reliability --short    # CI: < 3 min
 """
 

@@ -36,6 +36,7 @@ ROOT = Path(__file__).resolve().parents[1]
 SHARED_DATA = ROOT.parent / "shared" / "data"
 MEMORY_LIMIT = 3 * 1024**3  # address space of a fuzzing child (bytes)
 CASE_TIMEOUT_S = 10.0  # one file must be accepted or refused within this time
+MIN_MUTATIONS = 10  # mutated cases run even past the wall-clock budget (a slow machine still tests something)
 MAX_CASE_BYTES = 4 * 1024 * 1024  # mutated files are capped (zip-bomb-like repeats stay bounded)
 HUGE_NUMBERS = ("99999999999", "2147483648", "-1", "0", "1e308", "-1e308", "nan", "inf", "1" * 40, "4294967295")
 
@@ -364,7 +365,7 @@ def fuzz_in_process(reader: Reader, cases: int, budget_s: float, seed: int, scra
               suppress_health_check=list(HealthCheck))
     @given(st.integers(0, len(seeds) - 1), mutations())
     def fuzz(index: int, steps: list) -> None:
-        if time.monotonic() < deadline:
+        if time.monotonic() < deadline or stats["cases"] < len(seeds) + MIN_MUTATIONS:
             one(mutate(seeds[index], steps, reader.container))
 
     fuzz()
