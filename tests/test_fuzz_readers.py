@@ -159,3 +159,37 @@ def test_csv_fields_over_the_csv_modules_limit_are_refused(tmp_path, reader, hea
         path.write_text(f"{header},{giant}\n" if where == "header" else f"{header}\nA,{giant}\n")
         result = replay(reader, path)
         assert result["outcome"] == "refused", (where, result)
+
+
+def _long_amc(tmp_path: Path, shared_data: Path, change) -> Path:
+    """A real AMC take's frames repeated to ~100,000 lines, with one line changed by ``change``."""
+    lines = (shared_data / "edge/fairmotion/11_01.amc").read_text().splitlines()
+    header = next(i for i, line in enumerate(lines) if line.strip().isdigit())
+    body = lines[header:]
+    lines = lines[:header] + body * (100_000 // len(body) + 1)
+    lines[header + 5] = change(lines[header + 5])
+    path = tmp_path / "long.amc"
+    path.write_text("\n".join(lines) + "\n")
+    return path
+
+
+@pytest.mark.parametrize("change", [
+    pytest.param(lambda line: line + " 1.0" * 2500, id="giant-values"),
+    pytest.param(lambda line: "b" * 10_000 + line, id="giant-bone-name"),
+])
+def test_amc_with_one_giant_line_is_refused_fast_in_bounded_memory(tmp_path, shared_data, change):
+    """Bone names and values went into fixed-width numpy strings as wide as the widest line (3.6 GiB, or
+    10 s of comparing wide strings)."""
+    result = replay("amc", _long_amc(tmp_path, shared_data, change))
+    assert result["outcome"] == "refused", result
+    assert result["seconds"] < 5
+
+
+def test_kinect_table_field_over_the_csv_limit_is_refused(tmp_path, shared_data):
+    table = shared_data / "kinect/ucalgary_btlabs/sub7/Run1/subject7_Seq_1_Gen_M_GeometricPositions_N.csv"
+    lines = table.read_text().splitlines()[:60]
+    lines[10] = lines[10] + ',"' + "9" * 200_000 + '"'
+    path = tmp_path / "table.csv"
+    path.write_text("\n".join(lines) + "\n")
+    result = replay("kinect-table", path)
+    assert result["outcome"] == "refused" and ":11:" in result["error"], result

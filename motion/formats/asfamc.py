@@ -260,9 +260,13 @@ def parse_amc(text: str, skeleton: AsfSkeleton, path: str | PathLike | None = No
         raise MotionFormatError("malformed AMC lines", path)
     if not entries:
         raise MotionFormatError("AMC has no frames", path, text.count("\n") + 1)
+    too_long = next((i for i, e in enumerate(entries) if len(e[0]) > 64), None)  # numpy strings are fixed-width:
+    if too_long is not None:  # one giant token would make every line that wide
+        raise MotionFormatError(f"{entries[too_long][0][:40]!r}… is not a bone name or a frame number", path,
+                                int(line_numbers[too_long]))
     names = np.array([e[0] for e in entries])
     rests = [e[1] for e in entries]
-    is_marker = np.char.isdigit(names) & (np.char.str_len(np.array(rests, dtype=str)) == 0)
+    is_marker = np.char.isdigit(names) & np.array([not rest for rest in rests])
     if not is_marker[0]:
         raise MotionFormatError(f"expected a frame number before {str(names[0])!r}", path, int(line_numbers[0]))
     frame_of_line = np.cumsum(is_marker) - 1

@@ -193,10 +193,13 @@ def _delimiter(header: str) -> str:
     return best
 
 
-def _split(line: str, delimiter: str) -> list[str]:
+def _split(line: str, delimiter: str, path=None, line_no: int | None = None) -> list[str]:
     if delimiter == " ":
         return line.split()
-    return [cell.strip() for cell in next(csv.reader([line], delimiter=delimiter))]
+    try:
+        return [cell.strip() for cell in next(csv.reader([line], delimiter=delimiter))]
+    except csv.Error as err:  # e.g. a field over the csv module's size limit
+        raise MotionFormatError(f"unreadable row ({err})", path, line_no) from None
 
 
 @dataclass
@@ -263,7 +266,7 @@ def _parse_wide(text: str, path) -> _Raw:
         raise MotionFormatError("empty file: no header row and no frames", path)
     header_no, header = lines[0]
     delimiter = _delimiter(header)
-    cells = _split(header, delimiter)
+    cells = _split(header, delimiter, path, header_no)
     if sum(_is_number(c) for c in cells) > len(cells) / 2:
         raise MotionFormatError(
             "no header row: the first line holds numbers; a wide Kinect table needs "
@@ -350,7 +353,7 @@ def _table_values(
                     return table
     rows = []
     for n, line in body:
-        row = _split(line, delimiter)
+        row = _split(line, delimiter, path, n)
         if len(row) == len(header) + 1 and row[-1] == "":
             row = row[:-1]
         if len(row) != len(header):
