@@ -21,6 +21,7 @@ import io
 import json
 import os
 import tempfile
+from collections import Counter
 from collections.abc import Iterable, Mapping, Sequence
 from datetime import date, datetime
 from pathlib import Path
@@ -405,7 +406,7 @@ def _read_csv(path: Path) -> tuple[pd.DataFrame, list[str]]:
         header = [name.strip() for name in next(reader)]
     except csv.Error as err:
         raise ResponsesError(f"{path}:1: {err}") from None
-    repeated = sorted({name for name in header if name and header.count(name) > 1})
+    repeated = sorted(name for name, n in Counter(header).items() if name and n > 1)
     if repeated:
         raise ResponsesError(f"{path}:1: column(s) {', '.join(map(repr, repeated))} appear more than once")
     rows, where = [], []

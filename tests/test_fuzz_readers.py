@@ -193,3 +193,12 @@ def test_kinect_table_field_over_the_csv_limit_is_refused(tmp_path, shared_data)
     path.write_text("\n".join(lines) + "\n")
     result = replay("kinect-table", path)
     assert result["outcome"] == "refused" and ":11:" in result["error"], result
+
+
+def test_responses_csv_with_a_huge_header_is_refused_fast(tmp_path):
+    """Repeated column names were found by list.count per column: quadratic (15 s for 40,000 columns)."""
+    path = tmp_path / "wide.csv"
+    path.write_text(",".join(f"c{i % 20_000}" for i in range(40_000)) + "\n1,2\n")
+    result = replay("responses-csv", path)
+    assert result["outcome"] == "refused" and "more than once" in result["error"], result
+    assert result["seconds"] < 3
