@@ -93,7 +93,7 @@ def test_import_with_avatar_attributes_and_a_glb(app, client, tmp_path, shared_d
     people = participants(app)
     assert people["P1"].avatar == {"height": 1.62, "build": 0.5, "gender": "female", "skin": "#d8a98a",
                                    "hair": "#3b2a20", "top": "#4a6fa5", "bottom": "#2e3440", "shoes": "#1e1e1e"}
-    assert people["P1"].platform_id == "PRO-1" and people["P2"].avatar == {"glb": str(glb)}
+    assert people["P1"].platform_id == "PRO-1" and people["P2"].avatar == {"glb": str(glb.resolve())}
 
 
 def test_walk_upload_previews_real_recordings_and_refuses_unusable_ones(app, client, tmp_path, shared_data):
@@ -289,6 +289,6 @@ def test_import_accepts_the_documented_column_aliases(app, tmp_path, shared_data
         people = {p.code: p.avatar for p in study.participants}
     assert added == 2
     assert (people["P1"]["height"], people["P1"]["top"], people["P1"]["bottom"]) == (1.7, "#112233", "#445566")
-    assert people["P2"] == {"glb": str(glb)}
+    assert people["P2"] == {"glb": str(glb.resolve())}
     with app.app_context(), pytest.raises(operations.ParticipantImportError, match="unknown column 'hat'"):
         operations.import_participants(db.session(), study, "code,gender,hat\nP3,male,red\n", "hat.csv")
