@@ -35,11 +35,10 @@ def gait_cycle_span(motion: Motion, n_cycles: int) -> slice:
     """Frames from the start of the first detected gait cycle to the end of the ``n_cycles``-th."""
     from motion.cycles import cycles  # the motion core's event detector
 
-    found = cycles(motion)
     by_foot: dict[str, list] = {}
-    for cycle in sorted(found, key=lambda c: c.start_index):
+    for cycle in sorted(cycles(motion), key=lambda c: c.start_index):
         by_foot.setdefault(cycle.foot, []).append(cycle)
-    ordered = max(by_foot.values(), key=lambda cs: (len(cs), -cs[0].start_index))
+    ordered = max(by_foot.values(), key=lambda cs: (len(cs), -cs[0].start_index), default=[])
     if len(ordered) < n_cycles:
         raise NotEnoughDataError(f"{motion.source or 'motion'}: {n_cycles} gait cycles of one foot requested, "
                                  f"{len(ordered)} detected")

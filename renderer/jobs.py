@@ -64,7 +64,8 @@ class ClipJob:
 
 @dataclass(frozen=True)
 class PairJob:
-    """A side-by-side video of two clips (same avatar and settings, by construction of the study)."""
+    """A side-by-side video of two clips with the same settings (their avatars may differ: a study's
+    forced-choice pairs put a generic avatar on one side)."""
 
     left: ClipJob
     right: ClipJob
@@ -242,13 +243,16 @@ class _Runner:
 
 def render_study_stimuli(jobs: list[ClipJob | PairJob], cache_dir: str | os.PathLike, *, workers: int | None = None,
                          progress: Progress | None = None, scheduler: str | None = None,
-                         shard: tuple[int, int] | None = None, show_bar: bool = False) -> list[Stimulus]:
+                         shard: tuple[int, int] | None = None, show_bar: bool = False,
+                         finished: Callable[[str], None] | None = None) -> list[Stimulus]:
     """Render every job's video that the cache lacks and return where each one is.
 
     Clips come first (each once, however many pairs use it), then pairs are composed from them.
-    ``workers``: local processes (default: CPU count; 1 renders in this process); ``scheduler``: a Dask
-    scheduler address instead; ``shard=(K, N)``: only this node's part (pairs render any clip they need
-    that another node has not). ``progress(done, total, label)`` is called after each task.
+    ``workers``: local processes (default: CPU count, never more than there are tasks; 1 renders in this
+    process); ``scheduler``: a Dask scheduler address instead; ``shard=(K, N)``: only this node's part (pairs
+    render any clip they need that another node has not). ``progress(done, total, label)`` is called after
+    each task, ``finished(key)`` with the task's content key as soon as its video is in the cache (so a
+    caller can publish each video while the rest render).
     """
     cache = ClipCache(cache_dir)
     keys = [job_key(j) for j in jobs]
@@ -279,13 +283,15 @@ def render_study_stimuli(jobs: list[ClipJob | PairJob], cache_dir: str | os.Path
         bar = tqdm(total=total, unit="video", desc="render")
     rendered: set[str] = set()
     done = 0
-    runner = _Runner(workers or os.cpu_count() or 1, scheduler) if total else None
+    runner = _Runner(min(workers or os.cpu_count() or 1, total), scheduler) if total else None
     try:
         for fn, tasks, label in ((_render_clip_task, missing_clips, "clip"), (_render_pair_task, missing_pairs, "pair")):
             for key, now in (runner.map(fn, tasks) if tasks else ()):
                 done += 1
                 if now:
                     rendered.add(key)
+                if finished is not None:
+                    finished(key)
                 if bar is not None:
                     bar.update(1)
                 if progress is not None:

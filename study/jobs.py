@@ -3,6 +3,8 @@
 Every video is content-addressed (sha256 of what it shows), written to a temporary file and renamed,
 so a job can stop anywhere (crash, restart, deploy) and a rerun only renders what is missing. A worker
 claims a job with a compare-and-set on its heartbeat, so several gunicorn workers never run one twice.
+A job hands all its missing videos to the renderer's process pool at once (``RENDER_WORKERS``
+processes); single clips stay in the renderer's cache, finished pairs are linked into the video folder.
 """
 
 from __future__ import annotations
@@ -11,23 +13,29 @@ import hashlib
 import json
 import os
 import threading
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
 from datetime import UTC, datetime, timedelta
 from pathlib import Path
 
 from flask import Flask
 from sqlalchemy import or_, select, update
+from sqlalchemy.exc import SQLAlchemyError
 from sqlalchemy.orm import Session
 
 from . import db, pipeline
 from .models import Job, Participant, Study, Trial
 
 STALE_AFTER = timedelta(seconds=60)
+HEARTBEAT_EVERY = STALE_AFTER / 4
+MAX_DEFAULT_WORKERS = 8
 STIMULI = "stimuli"
 
 
 def clip_cache(app: Flask) -> Path:
-    """The renderer's cache of single-view clips (a cache: deleting it only costs re-rendering)."""
-    return Path(app.config["VIDEO_FOLDER"]) / "clips"
+    """The renderer's cache of single-view clips and composed pairs (a cache: deleting it only costs
+    re-rendering; the served pair videos are links or copies in the video folder)."""
+    return Path(app.config["DATA_DIR"]) / "clip-cache"
 
 
 def video_path(app: Flask, key: str) -> Path:
@@ -75,9 +83,92 @@ def _claim(db_session: Session, job_id: int) -> bool:
     return claimed.rowcount == 1
 
 
+class _JobRow(pipeline.RenderProgress):
+    """The job's row while it renders: ``done`` of ``total`` videos (each trial's video and each single clip
+    rendered on the way), a fresh heartbeat, and each trial's video key once its video exists."""
+
+    def __init__(self, app: Flask, session: Session, job: Job, trials: list[Trial], keys: dict[int, str]):
+        self.app, self.session, self.job, self.trials = app, session, job, trials
+        self.by_key: dict[str, list[Trial]] = {}
+        for trial in trials:
+            self.by_key.setdefault(keys[trial.id], []).append(trial)
+
+    def start(self, clips: int) -> None:
+        self.job.total = len(self.trials) + clips
+        self._commit()
+
+    def clip_done(self) -> None:
+        self.job.done += 1
+        self._commit()
+
+    def video_done(self, key: str, video: Path | None = None) -> None:
+        """The video of ``key`` exists: publish ``video`` (a rendered file elsewhere; None when the video is
+        already in place) under its final name, atomically, then point its trials at it."""
+        if video is not None:
+            _install(video_path(self.app, key), lambda partial: pipeline.link_or_copy(video, partial))
+        for trial in self.by_key[key]:
+            trial.video_key = key
+        self.job.done += len(self.by_key[key])
+        self._commit()
+
+    def _commit(self) -> None:
+        self.job.heartbeat_at = datetime.now(UTC)
+        self.session.commit()
+
+
+def _install(target: Path, write: Callable[[Path], None]) -> None:
+    """Write ``target`` through ``write(partial)`` into a partial file renamed into place: a crash leaves no
+    file under a video's final name."""
+    partial = target.with_suffix(f".{os.getpid()}.{threading.get_ident()}.part.mp4")
+    try:
+        write(partial)
+        partial.replace(target)
+    finally:
+        partial.unlink(missing_ok=True)
+
+
+@contextmanager
+def _heartbeat(app: Flask, job_id: int) -> Iterator[None]:
+    """Beat the job's heartbeat from a side thread while the block runs (one clip can outlast STALE_AFTER
+    on a loaded machine), so only a dead runner's job looks stale to `resume_stale`."""
+    stop = threading.Event()
+
+    def beat() -> None:
+        while not stop.wait(HEARTBEAT_EVERY.total_seconds()):
+            try:
+                with db.new_session(app) as s:
+                    s.execute(update(Job).where(Job.id == job_id, Job.status == "running")
+                              .values(heartbeat_at=datetime.now(UTC)))
+                    s.commit()
+            except SQLAlchemyError:  # a busy database costs one beat, not the heartbeat
+                continue
+
+    beater = threading.Thread(target=beat, name=f"gaitweb-job-{job_id}-heartbeat", daemon=True)
+    beater.start()
+    try:
+        yield
+    finally:
+        stop.set()
+        beater.join()
+
+
+def render_workers(app: Flask) -> int:
+    """Render processes for a job: ``RENDER_WORKERS``, else one per CPU this process may use, at most 8
+    (each holds its own GL context and a few hundred MB)."""
+    configured = app.config.get("RENDER_WORKERS")
+    if configured:
+        return max(1, int(configured))
+    usable = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count() or 1
+    return max(1, min(usable, MAX_DEFAULT_WORKERS))
+
+
 def run(app: Flask, job_id: int) -> None:
-    """Render every missing video of the job's study; progress and errors go to the job row."""
-    renderer = app.config["STIMULUS_RENDERER"] or pipeline.render_trial
+    """Render every missing video of the job's study; progress and errors go to the job row.
+
+    With the real renderer all missing videos go to the renderer's process pool at once (each clip
+    rendered once, pairs composed from cached clips, each video published as it completes); a
+    ``STIMULUS_RENDERER`` hook (tests, other renderers) is called once per missing video instead."""
+    hook = app.config["STIMULUS_RENDERER"]
     with db.new_session(app) as s:
         if not _claim(s, job_id):
             return
@@ -90,20 +181,24 @@ def run(app: Flask, job_id: int) -> None:
             walks={p.code: (p.walk_path, (p.walk_report or {}).get("asf")) for p in people.values() if p.walk_path},
             avatars={p.code: p.avatar for p in people.values()}, cycles_per_clip=study.cycles_per_clip,
             clip_cache=str(clip_cache(app)))
+        keys = {trial.id: video_key(trial, study, people) for trial in trials}
+        row = _JobRow(app, s, job, list(trials), keys)
         job.total, job.done = len(trials), 0
         s.commit()
         try:
-            for trial in trials:
-                key = video_key(trial, study, people)
-                target = video_path(app, key)
-                if not target.exists():
-                    partial = target.with_suffix(f".{os.getpid()}.part.mp4")
-                    renderer({"left": trial.left, "right": trial.right, "kind": trial.kind}, partial, context)
-                    partial.replace(target)
-                trial.video_key = key
-                job.done += 1
-                job.heartbeat_at = datetime.now(UTC)
-                s.commit()
+            missing: dict[str, dict] = {}
+            for key, (trial, *_) in row.by_key.items():
+                if video_path(app, key).exists():
+                    row.video_done(key)
+                else:
+                    missing[key] = {"left": trial.left, "right": trial.right, "kind": trial.kind}
+            with _heartbeat(app, job_id):
+                if hook is None:
+                    pipeline.render_videos(missing, context, workers=render_workers(app), progress=row)
+                else:
+                    for key, spec in missing.items():
+                        _install(video_path(app, key), lambda partial, spec=spec: hook(spec, partial, context))
+                        row.video_done(key)
             job.status = "done"
         except Exception as err:  # noqa: BLE001 — any failure must reach the researcher's page
             s.rollback()

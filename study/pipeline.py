@@ -5,16 +5,24 @@ the web app and its tests do not depend on how those wings work inside.
 
 from __future__ import annotations
 
+import os
+import shutil
 import tempfile
 from collections.abc import Iterable, Mapping
 from dataclasses import dataclass
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import pandas as pd
 
 from analysis.gaitweb import GaitWeb
 from analysis.recode import QUESTIONS, SCREEN_LABELS, LabelRule, recode_series
 from motion.errors import GaitwebError
+
+if TYPE_CHECKING:  # the renderer is imported when rendering, not with the web app
+    from motion import Motion
+    from renderer.avatar import Avatar
+    from renderer.jobs import ClipJob, PairJob
 
 MIN_CYCLES = 2
 CLIP_LEAD_IN_S = 0.25
@@ -70,24 +78,48 @@ class RenderContext:
     clip_cache: str | None = None  # the renderer's content-addressed clip cache: one clip, many pairs
 
 
-def render_trial(spec: Mapping, out_path: Path, context: RenderContext) -> None:
-    """Render one trial's synchronized side-by-side video through the renderer.
+class RenderProgress:
+    """What `render_videos` reports while it works (these do nothing: override what you need)."""
 
-    Clip ``i`` of a walk starts at its ``i``-th gait cycle (so section 1's pairs show different steps) and
-    lasts ``cycles_per_clip`` cycles; the generic gait is the motion wing's procedural walker.
-    """
-    from motion import cycles, walker
-    from renderer import avatar as avatars
-    from renderer import clips, video
-    from renderer.gltf import load_glb
-    from renderer.scene import RenderSettings
+    def start(self, clips: int) -> None:
+        """Rendering begins; ``clips`` single-view clips are missing from the clip cache."""
 
-    settings = RenderSettings(cycles=context.cycles_per_clip)
+    def clip_done(self) -> None:
+        """One more single-view clip is in the cache."""
 
-    def motion_of(side: Mapping):
-        motion = walker.generate_walker(0) if side["gait"] == "generic" else load_walk(*context.walks[side["gait"]])
-        found = sorted(cycles.cycles(motion), key=lambda c: c.start_index)
-        first = min(int(side.get("clip", 0)), max(len(found) - context.cycles_per_clip, 0))
+    def video_done(self, key: str, video: Path) -> None:
+        """The trial video ``key`` is ready at ``video`` (a file of the clip cache: link or copy it)."""
+
+
+class _TrialSources:
+    """The motions, avatars and clip jobs of a set of trials, each loaded, built or cut once, so that every
+    pair showing the same clip hands the renderer the same job (it renders each clip once)."""
+
+    def __init__(self, context: RenderContext):
+        from renderer.scene import RenderSettings
+
+        self.context = context
+        self.settings = RenderSettings(cycles=context.cycles_per_clip)
+        self._walks: dict[str, tuple[Motion, list]] = {}
+        self._avatars: dict[str, Avatar] = {}
+        self._clips: dict[tuple[str, int, str], ClipJob] = {}
+
+    def walk(self, gait: str) -> tuple[Motion, list]:
+        """(motion, its gait cycles in time order); the generic gait is the motion wing's procedural walker."""
+        from motion import cycles, walker
+
+        if gait not in self._walks:
+            motion = walker.generate_walker(0) if gait == "generic" else load_walk(*self.context.walks[gait])
+            self._walks[gait] = motion, sorted(cycles.cycles(motion), key=lambda c: c.start_index)
+        return self._walks[gait]
+
+    def motion(self, gait: str, clip: int) -> Motion:
+        """Clip ``clip`` of a walk: it starts at the walk's ``clip``-th gait cycle (so section 1's pairs show
+        different steps); a walk too short for that shows its last ``cycles_per_clip`` cycles or its first."""
+        from motion import cycles
+
+        motion, found = self.walk(gait)
+        first = min(clip, max(len(found) - self.context.cycles_per_clip, 0))
         if not first:
             return motion
         # Start a little before the chosen cycle so that its first event is still detected; a walk too
@@ -95,22 +127,85 @@ def render_trial(spec: Mapping, out_path: Path, context: RenderContext) -> None:
         later = motion[max(found[first].start_index - int(CLIP_LEAD_IN_S * motion.fps), 0):]
         return later if cycles.cycles(later) else motion
 
-    def avatar_of(code: str):
-        if code == "generic":
-            return avatars.default_avatar({})
-        attributes = context.avatars[code]
-        return load_glb(attributes["glb"]) if "glb" in attributes else avatars.default_avatar(attributes)
+    def avatar(self, code: str) -> Avatar:
+        from renderer import avatar as avatars
+        from renderer.gltf import load_glb
 
-    left, right = spec["left"], spec["right"]
-    if left["avatar"] == right["avatar"]:
-        clips.render_pair(motion_of(left), motion_of(right), avatar_of(left["avatar"]), out_path, settings,
-                          cache=context.clip_cache, poster=None)
-        return
-    with tempfile.TemporaryDirectory(prefix="gaitweb-trial-") as scratch:
-        halves = [Path(scratch) / "left.mp4", Path(scratch) / "right.mp4"]
-        for side, half in zip((left, right), halves, strict=True):
-            clips.render_clip(motion_of(side), avatar_of(side["avatar"]), half, settings, poster=None)
-        video.compose_side_by_side(halves[0], halves[1], out_path, timing="pad")
+        if code not in self._avatars:
+            attributes = {} if code == "generic" else self.context.avatars[code]
+            self._avatars[code] = (load_glb(attributes["glb"]) if "glb" in attributes
+                                   else avatars.default_avatar(attributes))
+        return self._avatars[code]
+
+    def clip_job(self, side: Mapping) -> ClipJob:
+        from renderer.jobs import ClipJob
+
+        which = (str(side["gait"]), int(side.get("clip", 0)), str(side["avatar"]))
+        if which not in self._clips:
+            gait, clip, avatar = which
+            self._clips[which] = ClipJob(self.motion(gait, clip), self.avatar(avatar), self.settings,
+                                         label=f"{avatar} walks {gait} (clip {clip})")
+        return self._clips[which]
+
+    def pair_job(self, spec: Mapping) -> PairJob:
+        from renderer.jobs import PairJob
+
+        return PairJob(self.clip_job(spec["left"]), self.clip_job(spec["right"]), timing="pad")
+
+
+def render_videos(specs: Mapping[str, Mapping], context: RenderContext, *, workers: int = 1,
+                  progress: RenderProgress | None = None) -> None:
+    """Render the synchronized side-by-side video of every trial spec (video key → spec) through the
+    renderer's study jobs: each single-view clip once into the clip cache (a temporary one when the context
+    has none), on ``workers`` processes, then each pair composed from cached clips. A video is reported to
+    ``progress.video_done`` as soon as it exists, so an interrupted run keeps what it finished."""
+    from renderer.cache import ClipCache
+    from renderer.jobs import job_key, render_study_stimuli
+
+    progress = progress or RenderProgress()
+    sources = _TrialSources(context)
+    waiting: dict[str, list[str]] = {}  # renderer's pair key → trial video keys showing it
+    jobs = {}
+    for key, spec in specs.items():
+        job = sources.pair_job(spec)
+        pair = job_key(job)
+        waiting.setdefault(pair, []).append(key)
+        jobs.setdefault(pair, job)
+    with tempfile.TemporaryDirectory(prefix="gaitweb-clips-") as scratch:
+        cache = ClipCache(context.clip_cache or scratch)
+
+        def finished(task_key: str) -> None:
+            if task_key not in waiting:
+                progress.clip_done()
+                return
+            for key in waiting.pop(task_key):
+                progress.video_done(key, cache.video(task_key))
+
+        for pair in [p for p in waiting if cache.has(p)]:
+            finished(pair)
+        todo = [job for pair, job in jobs.items() if pair in waiting]
+        clips = {job_key(side) for job in todo for side in (job.left, job.right)}
+        progress.start(sum(not cache.has(c) for c in clips))
+        render_study_stimuli(todo, cache.root, workers=workers, finished=finished)
+
+
+def link_or_copy(source: Path, target: Path) -> None:
+    """``target`` becomes the file ``source`` (a hard link where the file system allows, else a copy)."""
+    target.unlink(missing_ok=True)
+    try:
+        os.link(source, target)
+    except OSError:
+        shutil.copyfile(source, target)
+
+
+def render_trial(spec: Mapping, out_path: Path, context: RenderContext) -> None:
+    """Render one trial's synchronized side-by-side video (see `render_videos`) to ``out_path``."""
+
+    class Into(RenderProgress):
+        def video_done(self, key: str, video: Path) -> None:
+            link_or_copy(video, Path(out_path))
+
+    render_videos({"trial": spec}, context, progress=Into())
 
 
 def recoded_and_labels(tidy: pd.DataFrame) -> pd.DataFrame:
