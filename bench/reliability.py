@@ -73,6 +73,7 @@ def main() -> int:
         print(f"  participants under load   {crash['participants']}")
         print(f"  answers acknowledged      {crash['answers_acknowledged']} (stored {crash['answers_stored']}, "
               f"client retries across kills {crash['retries']})")
+        print(f"  acknowledged at each kill {crash['acknowledged_at_kills']}")
         print(f"  kills survived            {crash['kills_survived']}/{kills}")
         print(f"  answers lost              {crash['lost']} (must be 0){'  e.g. ' if crash['lost'] else ''}"
               f"{crash['lost_examples'] if crash['lost'] else ''}")

@@ -624,8 +624,10 @@ class ResilientParticipant:
 
 
 def crash_run(participants: int, kills: int, seconds: float, scratch: Path, seed: int = 0) -> dict:
-    """Concurrent participants against gunicorn, SIGKILLed ``kills`` times spread over the run and restarted;
-    then every acknowledged answer is looked up in the database. Returns the figures."""
+    """Concurrent participants against gunicorn, SIGKILLed ``kills`` times mid-load (each after a further
+    share of the answers is in) and restarted; then every acknowledged answer is looked up in the database.
+    Requests in flight at a kill fail and are retried; those sent while gunicorn restarts wait in its
+    listen queue. Returns the figures."""
     import threading
 
     import numpy as np
@@ -650,8 +652,15 @@ def crash_run(participants: int, kills: int, seconds: float, scratch: Path, seed
     try:
         for t in threads:
             t.start()
-        for _ in range(kills):
-            time.sleep(seconds / (kills + 1))
+        total = sum(len(p.acknowledged) for p in people)  # 0; the answers expected: participants × most
+        at_kills = []
+        for k in range(kills):  # each kill when a further share of the answers is in (mid-load, on any machine)
+            wanted = participants * most_questions * (k + 1) / (kills + 2)
+            until = time.monotonic() + 2 * seconds
+            while total < wanted and time.monotonic() < until:
+                time.sleep(0.05)
+                total = sum(len(p.acknowledged) for p in people)
+            at_kills.append(total)
             server.kill()
             time.sleep(0.3)
             server.start()
@@ -681,6 +690,7 @@ def crash_run(participants: int, kills: int, seconds: float, scratch: Path, seed
                       if status != 200 or not url.endswith(("/p/complete", "/p/trial"))]
     return {"participants": participants, "answers_acknowledged": len(acknowledged), "answers_stored": len(stored),
             "kills_survived": server.kills if not failures else 0, "kills": server.kills, "lost": len(lost),
+            "acknowledged_at_kills": at_kills,
             "lost_examples": lost[:5], "duplicates": int(duplicates), "finished": int(finished),
             "saved_but_unacknowledged": unacknowledged_rows, "retries": sum(p.retries for p in people),
             "cannot_resume": cannot_resume, "failures": failures, "seconds": round(elapsed, 1)}
