@@ -195,9 +195,10 @@ def _glb_seeds(_scratch: Path) -> list[bytes]:
 
 
 def _read_glb(path: Path, _scratch: Path):
-    from renderer.gltf import load_glb
+    """The loader with CesiumMan's shipped joint map (found by file stem otherwise; the case file has another)."""
+    from renderer.gltf import JOINT_MAPS, load_glb
 
-    return load_glb(path)
+    return load_glb(path, joint_map=JOINT_MAPS / "cesiumman.json")
 
 
 READERS: dict[str, Reader] = {r.name: r for r in (
