@@ -55,7 +55,8 @@ function setupTrial(root) {
   const allSaved = () => questions.every((q) => q in saved);
   const open = () => {
     fieldsets.forEach((fs) => { fs.disabled = false; });
-    document.getElementById("video-help").textContent = "You can answer now (keys 1–7 or the arrow keys).";
+    const keys = questions.includes("choice") ? "keys 1–2" : "keys 1–7";
+    document.getElementById("video-help").textContent = `You can answer now (${keys} or the arrow keys).`;
     const first = fieldsets.find((fs) => !(fs.dataset.question in saved)) || fieldsets[0];
     (first.querySelector("input:checked") || first.querySelector("input")).focus();
   };
