@@ -207,15 +207,21 @@ def invitations(study_id: int):
     return csv_download(rows, ["code", "url"], f"{study.name}-invitations.csv")
 
 
+def attachment(body: str | bytes, mimetype: str, filename: str, *, no_store: bool = True) -> Response:
+    """A download named ``filename``; participants' data is kept out of caches unless ``no_store`` is off."""
+    response = Response(body, mimetype=mimetype)
+    response.headers["Content-Disposition"] = f'attachment; filename="{filename}"'
+    if no_store:
+        response.headers["Cache-Control"] = "private, no-store"
+    return response
+
+
 def csv_download(rows: list[dict], columns: list[str], filename: str) -> Response:
     buffer = io.StringIO()
     writer = csv.DictWriter(buffer, fieldnames=columns)
     writer.writeheader()
     writer.writerows(rows)
-    response = Response(buffer.getvalue(), mimetype="text/csv")
-    response.headers["Content-Disposition"] = f'attachment; filename="{filename}"'
-    response.headers["Cache-Control"] = "private, no-store"
-    return response
+    return attachment(buffer.getvalue(), "text/csv", filename)
 
 
 @researcher.get("/studies/<int:study_id>/responses.csv")
@@ -223,10 +229,7 @@ def csv_download(rows: list[dict], columns: list[str], filename: str) -> Respons
 def export_responses(study_id: int):
     study = _study(study_id)
     tidy = exports.tidy_responses(db.session(), study)
-    response = Response(tidy.to_csv(index=False), mimetype="text/csv")
-    response.headers["Content-Disposition"] = f'attachment; filename="{study.name}-responses.csv"'
-    response.headers["Cache-Control"] = "private, no-store"
-    return response
+    return attachment(tidy.to_csv(index=False), "text/csv", f"{study.name}-responses.csv")
 
 
 @researcher.get("/studies/<int:study_id>/gaitweb.<fmt>")
@@ -241,9 +244,7 @@ def export_gaitweb(study_id: int, fmt: str):
         except GaitwebError as err:
             return study_page_error(study_id, [str(err)])
         data = path.read_bytes()
-    response = Response(data, mimetype=GAITWEB_FORMATS[fmt])
-    response.headers["Content-Disposition"] = f'attachment; filename="{study.name}-gaitweb.{fmt}"'
-    return response
+    return attachment(data, GAITWEB_FORMATS[fmt], f"{study.name}-gaitweb.{fmt}", no_store=False)
 
 
 @researcher.get("/studies/<int:study_id>/report.html")
