@@ -302,8 +302,7 @@ def train(webs: list[str | os.PathLike], motions_dir: str | os.PathLike, out: st
     motions_dir = Path(motions_dir)
     if not motions_dir.is_dir():
         raise GaitwebError(f"{motions_dir}: motions folder not found")
-    loaded = [GaitWeb.read(p) for p in webs]
-    web = loaded[0] if len(loaded) == 1 else GaitWeb.merge(*loaded)
+    web = GaitWeb.read_many(webs)
     labelled = web.labelled_pairs()
     if not labelled:
         raise GaitwebError(f"train: the gait-web(s) {', '.join(map(str, webs))} hold no labelled pairs")
