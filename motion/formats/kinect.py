@@ -454,9 +454,8 @@ def _parse_long(text: str, path) -> _Raw:
         frames[-1][fields[0]] = fields[1:] + [""] * (5 - len(fields))
     names = sorted(frames[0])
     warnings = []
-    complete = [i for i, fr in enumerate(frames) if set(fr) == set(names)]
-    if len(complete) < len(frames):
-        bad = [i for i in range(len(frames)) if i not in set(complete)]
+    bad = [i for i, fr in enumerate(frames) if fr.keys() != frames[0].keys()]
+    if bad:
         if bad != [len(frames) - 1]:
             raise MotionFormatError(
                 f"frame {bad[0] + 1} lists the joints {sorted(frames[bad[0]])} but the first "
