@@ -81,12 +81,14 @@ def read_frames(path: str | os.PathLike) -> np.ndarray:
     return frames
 
 
-def video_fps(path: str | os.PathLike) -> float:
+def _size_and_fps(path: str | os.PathLike) -> tuple[tuple[int, int], float]:
+    """Frame size (width, height) and frame rate from one open of the video (one ``ffmpeg -i`` run)."""
     reader = imageio.get_reader(path, format="FFMPEG")
     try:
-        return float(reader.get_meta_data()["fps"])
+        meta = reader.get_meta_data()
     finally:
         reader.close()
+    return tuple(meta["size"]), float(meta["fps"])
 
 
 def frame_count(path: str | os.PathLike) -> int:
@@ -111,10 +113,9 @@ def compose_side_by_side(left: str | os.PathLike, right: str | os.PathLike, path
 
     if timing not in ("pad", "trim"):
         raise VideoError(f"timing {timing!r} must be 'pad' or 'trim'")
-    sizes = [probe_size(p) for p in (left, right)]
-    if sizes[0] != sizes[1]:
-        raise VideoError(f"{path}: clips differ in size ({sizes[0]} vs {sizes[1]})")
-    fps_left, fps_right = video_fps(left), video_fps(right)
+    (size_left, fps_left), (size_right, fps_right) = _size_and_fps(left), _size_and_fps(right)
+    if size_left != size_right:
+        raise VideoError(f"{path}: clips differ in size ({size_left} vs {size_right})")
     if abs(fps_left - fps_right) > 1e-3:
         raise VideoError(f"{path}: clips differ in frame rate ({fps_left} vs {fps_right} fps)")
     counts = [frame_count(left), frame_count(right)]
@@ -130,14 +131,6 @@ def compose_side_by_side(left: str | os.PathLike, right: str | os.PathLike, path
         if result.returncode != 0:
             raise VideoError(f"{path}: ffmpeg could not compose the pair: {result.stderr.strip()[-300:]}")
     return n
-
-
-def probe_size(path: str | os.PathLike) -> tuple[int, int]:
-    reader = imageio.get_reader(path, format="FFMPEG")
-    try:
-        return tuple(reader.get_meta_data()["size"])
-    finally:
-        reader.close()
 
 
 def compose_posters(left: str | os.PathLike, right: str | os.PathLike, path: str | os.PathLike) -> None:
