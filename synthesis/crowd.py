@@ -14,14 +14,13 @@ import math
 import os
 
 import numpy as np
-from scipy.spatial.distance import pdist
 
 from analysis.classifier import SIMILAR
 from motion import Motion
 from motion.errors import GaitwebError
 
 from .blend import inverse_distance_weights
-from .database import GaitDatabase, descriptor_distances
+from .database import GaitDatabase, descriptor_distances, pairwise_distances
 from .family import Member, grow_family
 from .pipeline import K_FALLBACK, MAX_BLEND, OUTPUT_FPS, SimilarityModel, gait_from_weights, output_descriptor
 
@@ -93,7 +92,7 @@ def crowd(database: GaitDatabase, model: SimilarityModel, *, count: int, epsilon
         descriptors.extend(m.descriptor for m in members)
     placed = [place(m, k, count, rng) for k, m in enumerate(motions)]
     X = np.stack(descriptors)
-    pairwise = pdist(X, lambda a, b: descriptor_distances(a, b[None], database.scale)[0]) if len(X) > 1 else np.zeros(0)
+    pairwise = pairwise_distances(X, database.scale)
     report = {"count": len(placed), "seeds": groups, "epsilon": epsilon,
               "min_pairwise_distance": float(pairwise.min()) if pairwise.size else None,
               "median_pairwise_distance": float(np.median(pairwise)) if pairwise.size else None,

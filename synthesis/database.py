@@ -86,6 +86,15 @@ def descriptor_distances(x: np.ndarray, X: np.ndarray, scale: np.ndarray) -> np.
     return np.linalg.norm(diff / scale, axis=-1)
 
 
+def pairwise_distances(X: np.ndarray, scale: np.ndarray) -> np.ndarray:
+    """Standardized descriptor distances between the rows of ``X`` (N, 24), condensed as scipy's ``pdist``
+    orders them (pairs i < j, row by row); one vectorized call per row."""
+    X = np.asarray(X, dtype=np.float64)
+    if len(X) < 2:
+        return np.zeros(0)
+    return np.concatenate([descriptor_distances(x, X[i + 1:], scale) for i, x in enumerate(X[:-1])])
+
+
 @dataclass(frozen=True)
 class Entry:
     """One walk of the database, as arrays for the packed store."""

@@ -34,7 +34,14 @@ from motion.io import load
 from motion.noise import kinect_capture
 from motion.walker import WalkerParams, generate_walker
 
-from .database import GaitDatabase, descriptor_distances, descriptor_scale, make_entry, reference_skeleton
+from .database import (
+    GaitDatabase,
+    descriptor_distances,
+    descriptor_scale,
+    make_entry,
+    pairwise_distances,
+    reference_skeleton,
+)
 from .feet import foot_skate
 from .pipeline import output_descriptor, synthesize
 
@@ -114,8 +121,7 @@ def leave_one_subject_out(walks: Sequence[tuple[str, Motion]], *, distance_fn: C
     subjects = [s for s, _ in walks]
     full = GaitDatabase.from_motions([m for _, m in walks], ids=[f"{s}:{m.source}" for s, m in walks],
                                      extra=[{"subject": s} for s in subjects])
-    distance = distance_fn(full) if distance_fn else squareform(
-        pdist(full.descriptors, lambda a, b: descriptor_distances(a, b[None], full.scale)[0]))
+    distance = distance_fn(full) if distance_fn else squareform(pairwise_distances(full.descriptors, full.scale))
     cases = []
     held_out = list(dict.fromkeys(subjects))[:limit]
     for k, subject in enumerate(held_out):

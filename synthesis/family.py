@@ -14,13 +14,13 @@ import os
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.spatial.distance import pdist, squareform
+from scipy.spatial.distance import squareform
 
 from analysis.classifier import SIMILAR
 from motion import Motion, Skeleton
 from motion.errors import GaitwebError
 
-from .database import GaitDatabase, descriptor_distances
+from .database import GaitDatabase, descriptor_distances, pairwise_distances
 from .pipeline import (
     OUTPUT_FPS,
     SimilarityModel,
@@ -97,8 +97,7 @@ def family_report(members: list[Member], x_query: np.ndarray, database: GaitData
                   rejected: int, epsilon: float) -> dict:
     """Weights, probabilities, distances to the query and pairwise descriptor distances of the members."""
     X = np.stack([m.descriptor for m in members])
-    pairwise = squareform(pdist(X, lambda a, b: descriptor_distances(a, b[None], database.scale)[0])) \
-        if len(members) > 1 else np.zeros((1, 1))
+    pairwise = squareform(pairwise_distances(X, database.scale))
     off_diagonal = pairwise[~np.eye(len(members), dtype=bool)]
     return {
         "epsilon": epsilon,

@@ -30,7 +30,7 @@ from motion.io import load, save_bvh
 
 from .blend import blend_arrays, inverse_distance_weights
 from .cycle import PhaseCycle
-from .database import GaitDatabase, descriptor_distances
+from .database import GaitDatabase, descriptor_distances, pairwise_distances
 from .feet import foot_skate, on_floor, plant_feet, stance_velocity_correction
 from .proportions import adopt_skeleton, fit_to_capture
 
@@ -54,8 +54,7 @@ class DescriptorDistanceModel:
 
     def __init__(self, database: GaitDatabase, quantile: float = 0.25):
         X = database.descriptors
-        pairwise = np.concatenate([descriptor_distances(x, X[i + 1:], database.scale) for i, x in enumerate(X[:-1])]) \
-            if len(X) > 1 else np.ones(1)
+        pairwise = pairwise_distances(X, database.scale) if len(X) > 1 else np.ones(1)
         self.scale = database.scale
         self.reference = np.sort(pairwise)
         self.threshold = float(np.quantile(pairwise, quantile))
