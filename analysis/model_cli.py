@@ -16,7 +16,7 @@ from .descriptor import DESCRIPTOR_NAMES, describe_cycles, mean_descriptor
 from .descriptor_plots import plot_paper_figures
 from .evaluation import DEFAULT_SPLITS
 from .models import FeatureSettings, list_models, train
-from .robust import DEFAULT_CUTOFF_HZ, ROBUST_NAMES, robust_cycles
+from .robust import DEFAULT_CUTOFF_HZ, ROBUST_NAMES, robust_features
 
 
 def _file_features(path: Path, robust: bool, foot: str, cutoff_hz: float, plots: Path | None) -> dict:
@@ -26,7 +26,7 @@ def _file_features(path: Path, robust: bool, foot: str, cutoff_hz: float, plots:
     entry = {"file": str(path), "cycles": int(len(per_cycle)), "foot": foot,
              "descriptor": [float(v) for v in mean_descriptor(per_cycle)], "names": list(DESCRIPTOR_NAMES)}
     if robust:
-        entry["robust"] = [float(v) for v in robust_cycles(motion, foot=foot, cutoff_hz=cutoff_hz).mean(axis=0)]
+        entry["robust"] = [float(v) for v in robust_features(motion, foot=foot, cutoff_hz=cutoff_hz)]
         entry["robust_names"] = list(ROBUST_NAMES)
     if plots is not None:
         entry["plots"] = [str(p) for p in plot_paper_figures(motion, plots, path.stem, foot=foot)]
