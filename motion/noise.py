@@ -257,14 +257,9 @@ def _occluded(points: np.ndarray, names: list[str]) -> np.ndarray:
 
 def _outside_view(points: np.ndarray) -> np.ndarray:
     """(F, J) joints outside the Kinect v2 field of view or depth range (camera-space points)."""
-    spec = SENSORS["kinect-v2"]
     depth = points[..., 2]
-    with np.errstate(invalid="ignore", divide="ignore"):
-        horizontal = np.degrees(np.abs(np.arctan2(points[..., 0], depth)))
-        vertical = np.degrees(np.abs(np.arctan2(points[..., 1], depth)))
     near, far = KINECT_DEPTH_RANGE_M
-    return ((depth < near) | (depth > far) | (horizontal > spec.horizontal_fov / 2)
-            | (vertical > spec.vertical_fov / 2))
+    return (depth < near) | (depth > far) | SENSORS["kinect-v2"].outside_view(points)
 
 
 def _drop(points: np.ndarray, lost: np.ndarray, mode: str) -> np.ndarray:

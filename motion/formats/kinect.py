@@ -74,6 +74,13 @@ class Sensor:
     horizontal_fov: float
     vertical_fov: float
 
+    def outside_view(self, points: np.ndarray) -> np.ndarray:
+        """Mask (``points.shape[:-1]``) of camera-space points outside the field of view (NaN: inside)."""
+        with np.errstate(invalid="ignore", divide="ignore"):
+            horizontal = np.degrees(np.abs(np.arctan2(points[..., 0], points[..., 2])))
+            vertical = np.degrees(np.abs(np.arctan2(points[..., 1], points[..., 2])))
+        return (horizontal > self.horizontal_fov / 2) | (vertical > self.vertical_fov / 2)
+
 
 SENSORS: dict[str, Sensor] = {"kinect-v1": Sensor(57.0, 43.0), "kinect-v2": Sensor(70.6, 60.0)}
 _V2_MARKERS = {
@@ -771,10 +778,7 @@ def detect_leg_dropout(motion: Motion, sensor: str | None, max_inferred_s: float
     spec = SENSORS.get(sensor or "")
     leg_pos = pos[:, legs]
     if spec is not None and motion.meta.get("space", "camera") == "camera":
-        with np.errstate(invalid="ignore", divide="ignore"):
-            horizontal = np.degrees(np.abs(np.arctan2(leg_pos[..., 0], leg_pos[..., 2])))
-            vertical = np.degrees(np.abs(np.arctan2(leg_pos[..., 1], leg_pos[..., 2])))
-        bad[:, legs] |= (horizontal > spec.horizontal_fov / 2) | (vertical > spec.vertical_fov / 2)
+        bad[:, legs] |= spec.outside_view(leg_pos)
     if motion.tracking is not None:
         bad[:, legs] |= motion.tracking[:, legs] == NOT_TRACKED
         longest = max_inferred_s * motion.fps
