@@ -94,12 +94,7 @@ class PhaseCycle:
 
     def sample(self, phase: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """(rotations (F, J, 4), root (F, 3)) at phases in [0, 1], interpolated between samples."""
-        x = np.clip(np.asarray(phase, dtype=np.float64), 0.0, 1.0) * self.n_samples
-        i0 = np.minimum(np.floor(x).astype(np.int64), self.n_samples - 1)
-        a = x - i0
-        rot = nlerp(self.rotations[i0], self.rotations[i0 + 1], np.broadcast_to(a[:, None], (len(a), self.skeleton.n_joints)))
-        root = self.root[i0] * (1 - a)[:, None] + self.root[i0 + 1] * a[:, None]
-        return rot, root
+        return interpolate(self.rotations, self.root, np.clip(np.asarray(phase, dtype=np.float64), 0.0, 1.0) * self.n_samples)
 
     def frames_per_cycle(self, fps: float) -> int:
         return max(2, int(round(self.duration_s * fps)))
@@ -121,13 +116,17 @@ def sample_motion(motion: Motion, frames: np.ndarray) -> tuple[np.ndarray, np.nd
     """(local rotations (n, J, 4), root positions (n, 3)) of a rotational motion at fractional frames."""
     if motion.n_frames < 2:
         raise NotEnoughDataError(f"{motion.source or 'motion'}: needs at least 2 frames to sample")
-    frames = np.clip(np.asarray(frames, dtype=np.float64), 0.0, motion.n_frames - 1)
-    i0 = np.minimum(np.floor(frames).astype(np.int64), motion.n_frames - 2)
-    a = frames - i0
-    J = motion.skeleton.n_joints
-    rot = nlerp(motion.rotations[i0], motion.rotations[i0 + 1], np.broadcast_to(a[:, None], (len(a), J)))
-    root = motion.root_positions[i0] * (1 - a)[:, None] + motion.root_positions[i0 + 1] * a[:, None]
-    return rot, root
+    return interpolate(motion.rotations, motion.root_positions, frames)
+
+
+def interpolate(rotations: np.ndarray, root: np.ndarray, at: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(rotations (n, J, 4), root (n, 3)) at fractional indices ``at`` into rotations (F, J, 4) and root
+    (F, 3), F ≥ 2: nlerp and linear interpolation between neighbours, ``at`` clipped to [0, F − 1]."""
+    at = np.clip(np.asarray(at, dtype=np.float64), 0.0, len(rotations) - 1)
+    i0 = np.minimum(np.floor(at).astype(np.int64), len(rotations) - 2)
+    a = at - i0
+    rot = nlerp(rotations[i0], rotations[i0 + 1], a[:, None])
+    return rot, root[i0] * (1 - a)[:, None] + root[i0 + 1] * a[:, None]
 
 
 def extract_cycle(motion: Motion, start_frame: float, end_frame: float, n_samples: int = N_SAMPLES) -> PhaseCycle:
