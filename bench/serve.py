@@ -37,6 +37,7 @@ sys.path.insert(0, str(ROOT))
 
 from study import create_app, db, operations  # noqa: E402
 from study.models import Participant  # noqa: E402
+from study.security import page_csrf_token  # noqa: E402
 
 GOAL_RATE, GOAL_P99_MS = 300.0, 100.0
 PR_SET_PDEATHSIG = 1
@@ -77,7 +78,7 @@ class SimulatedParticipant:
         self.base = base
         page = self.http.get(base + link, timeout=30)
         page.raise_for_status()
-        self.csrf = re.search(r'name="csrf-token" content="([^"]+)"', page.text).group(1)
+        self.csrf = page_csrf_token(page.text)
         for path, form in (("/p/consent", {"consent": "agree"}), ("/p/demographics", {"gender": "female", "age": "30"}),
                            ("/p/instructions", {})):
             self.http.post(base + path, data={**form, "csrf_token": self.csrf}, timeout=30).raise_for_status()

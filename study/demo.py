@@ -33,6 +33,7 @@ from motion.errors import GaitwebError
 
 from . import db, exports, jobs, operations
 from .models import Job, Participant, Researcher, Study
+from .security import page_csrf_token
 
 STUDY_NAME = "gaitweb demo"
 ADMIN = "admin"
@@ -156,7 +157,7 @@ def answer_as_simulated(app, links: dict[str, str], gaits: simulate.SimulatedGai
     for code, url in links.items():
         client = app.test_client()
         page = client.get(urlsplit(url).path, follow_redirects=True)
-        token = _csrf(page.text)
+        token = page_csrf_token(page.text)
         client.post("/p/consent", data={"consent": "agree", "csrf_token": token})
         client.post("/p/demographics", data={"gender": str(gaits.genders[index[code]]), "age": "30",
                                               "csrf_token": token})
@@ -183,15 +184,6 @@ def answer_as_simulated(app, links: dict[str, str], gaits: simulate.SimulatedGai
         if done.status_code != 200:
             raise GaitwebError(f"simulated participant {code}: finishing failed ({done.status_code})")
     return saved
-
-
-def _csrf(html: str) -> str:
-    import re
-
-    found = re.search(r'name="csrf-token" content="([^"]+)"', html)
-    if not found:
-        raise GaitwebError("the participant page carries no CSRF token")
-    return found.group(1)
 
 
 def _post_answer(client, token: str, trial_id: int, question: str, value: int, elapsed_ms: int) -> int:

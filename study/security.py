@@ -16,6 +16,8 @@ from flask import Flask, Response, request
 from sqlalchemy import delete, func, select
 from sqlalchemy.orm import Session
 
+from motion.errors import GaitwebError
+
 from .models import LoginAttempt
 
 TOKEN_BYTES = 24  # 192 bits
@@ -97,6 +99,14 @@ def clear_login_failures(db: Session, key: str) -> None:
     """A successful login resets the counter of its key."""
     db.execute(delete(LoginAttempt).where(LoginAttempt.key == key))
     db.commit()
+
+
+def page_csrf_token(html: str) -> str:
+    """The CSRF token a page carries in its ``csrf-token`` meta tag (for clients scripted in Python)."""
+    found = re.search(r'name="csrf-token" content="([^"]+)"', html)
+    if not found:
+        raise GaitwebError("the participant page carries no CSRF token")
+    return found.group(1)
 
 
 def init_app(app: Flask) -> None:
