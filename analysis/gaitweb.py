@@ -20,7 +20,6 @@ import csv
 import io
 import json
 import os
-import tempfile
 from collections import Counter
 from collections.abc import Iterable, Mapping, Sequence
 from datetime import date, datetime
@@ -30,6 +29,7 @@ import networkx as nx
 import numpy as np
 import pandas as pd
 
+from motion.atomic import atomic_path
 from motion.errors import GaitwebError
 
 from .recode import QUESTIONS, LabelRule, check_question, check_side, checked_levels, recode_series
@@ -95,19 +95,6 @@ def _infer_column(values: pd.Series) -> pd.Series:
         return values
     convert = int if present.str.fullmatch(r"[+-]?\d+").all() else float
     return values.map(lambda v: None if _blank(v) else convert(v))
-
-
-def _atomic_write(path: Path, write) -> None:
-    """Write through a temporary file in the same folder, so a failure leaves no half-written file."""
-    path = Path(path)
-    handle, temporary = tempfile.mkstemp(dir=path.parent if str(path.parent) else ".", suffix=path.suffix)
-    os.close(handle)
-    try:
-        write(temporary)
-        os.replace(temporary, path)
-    except BaseException:
-        Path(temporary).unlink(missing_ok=True)
-        raise
 
 
 class GaitWeb:
@@ -356,15 +343,18 @@ class GaitWeb:
         return path
 
     def to_csv(self, path: str | os.PathLike) -> None:
-        _atomic_write(Path(path), lambda tmp: self.edges_frame().to_csv(tmp, index=False))
+        with atomic_path(path) as tmp:
+            self.edges_frame().to_csv(tmp, index=False)
 
     def to_json(self, path: str | os.PathLike) -> None:
         data = nx.node_link_data(self.graph, edges="edges")
         text = json.dumps(data, indent=1, ensure_ascii=False)
-        _atomic_write(Path(path), lambda tmp: Path(tmp).write_text(text, encoding="utf-8"))
+        with atomic_path(path) as tmp:
+            tmp.write_text(text, encoding="utf-8")
 
     def to_graphml(self, path: str | os.PathLike) -> None:
-        _atomic_write(Path(path), lambda tmp: nx.write_graphml(self.graph, tmp))
+        with atomic_path(path) as tmp:
+            nx.write_graphml(self.graph, tmp)
 
 
 # ---------------------------------------------------------------------- helpers
