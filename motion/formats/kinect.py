@@ -38,7 +38,6 @@ import re
 import warnings
 from dataclasses import dataclass, field
 from os import PathLike
-from pathlib import Path
 
 import numpy as np
 import pandas as pd
@@ -52,6 +51,7 @@ from ..frames import WALKING_SPEED, body_facing, to_walker_frame
 from ..motion import INFERRED, NOT_TRACKED, TRACKED, Motion
 from ..names import CANONICAL_JOINTS, canonical_name, normalize
 from ..skeleton import Skeleton
+from . import read_text
 
 NOMINAL_FPS = 30.0
 GAP_FACTOR = 2.5
@@ -144,23 +144,6 @@ class _Raw:
 
 
 # ----------------------------------------------------------------------------- text in
-def _read_text(path: str | PathLike) -> str:
-    try:
-        data = Path(path).read_bytes()
-    except OSError as err:
-        raise MotionFormatError(f"cannot read the file: {err.strerror or err}", path) from err
-    return _decode(data, path)
-
-
-def _decode(data: bytes, path) -> str:
-    if b"\x00" in data[:65536]:
-        raise MotionFormatError("not a text file (binary data)", path)
-    try:
-        return data.decode("utf-8-sig")
-    except UnicodeDecodeError:
-        return data.decode("latin-1")
-
-
 def _numbered_lines(text: str) -> list[tuple[int, str]]:
     """Non-blank lines with their 1-based numbers (any line ending, including bare CR)."""
     return [(i + 1, line) for i, line in enumerate(text.splitlines()) if line.strip()]
@@ -1202,4 +1185,4 @@ def read_kinect(
     ``start_s``, ``segment`` / ``n_segments``; with ``walker_frame`` it is moved to the walker frame
     (:func:`kinect_to_walker_frame`), otherwise it stays in the sensor's camera space.
     """
-    return parse_kinect(_read_text(path), path, clean=clean, walker_frame=walker_frame, max_gap_s=max_gap_s)
+    return parse_kinect(read_text(path), path, clean=clean, walker_frame=walker_frame, max_gap_s=max_gap_s)
