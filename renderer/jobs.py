@@ -255,17 +255,20 @@ def render_study_stimuli(jobs: list[ClipJob | PairJob], cache_dir: str | os.Path
     caller can publish each video while the rest render).
     """
     cache = ClipCache(cache_dir)
-    keys = [job_key(j) for j in jobs]
+    keys: list[str] = []
     clip_tasks: dict[str, ClipJob] = {}
     pair_tasks: dict[str, tuple[PairJob, str, str]] = {}
-    for job, key in zip(jobs, keys, strict=True):
-        if isinstance(job, PairJob):
+    for job in jobs:
+        if isinstance(job, PairJob):  # each clip's key hashed once, then the pair's key from the two
             left, right = job_key(job.left), job_key(job.right)
+            key = pair_key(left, right, job.timing)
             pair_tasks[key] = (job, left, right)
             clip_tasks.setdefault(left, job.left)
             clip_tasks.setdefault(right, job.right)
         else:
+            key = job_key(job)
             clip_tasks[key] = job
+        keys.append(key)
     if shard is not None:
         k, n = shard
         clip_keys = shard_jobs(list(clip_tasks), k, n, keys=list(clip_tasks))
