@@ -15,6 +15,8 @@ import pandas as pd
 from sqlalchemy import func, select
 from sqlalchemy.orm import Session, aliased
 
+from analysis.gaitweb import GaitWeb
+
 from . import pipeline
 from .models import Participant, Response, Study, Trial, TrialEvent
 from .security import as_utc
@@ -71,10 +73,14 @@ def gaitweb_records(tidy: pd.DataFrame) -> pd.DataFrame:
     return tidy.loc[keep, columns]
 
 
+def study_gaitweb(db: Session, study: Study) -> GaitWeb:
+    """The analysis wing's gait-web of the study's saved answers (see ``gaitweb_records``)."""
+    return pipeline.gaitweb(gaitweb_records(tidy_responses(db, study)).to_dict("records"), study.name)
+
+
 def write_gaitweb(db: Session, study: Study, path: Path) -> Path:
     """The study's gait-web written by the analysis wing (.csv, .json or .graphml by extension)."""
-    records = gaitweb_records(tidy_responses(db, study))
-    return pipeline.gaitweb(records.to_dict("records"), study.name).write(path)
+    return study_gaitweb(db, study).write(path)
 
 
 def progress(db: Session, study: Study) -> dict:

@@ -253,9 +253,8 @@ def report(study_id: int):
     """The analysis wing's report of the study's gait-web (recognition, Likert distribution, …): one
     self-contained HTML page (inline style and images, hence its own narrow CSP)."""
     study = _study(study_id)
-    records = exports.gaitweb_records(exports.tidy_responses(db.session(), study))
     try:
-        html = pipeline.analysis_report(pipeline.gaitweb(records.to_dict("records"), study.name))
+        html = pipeline.analysis_report(exports.study_gaitweb(db.session(), study))
     except GaitwebError as err:
         return study_page_error(study_id, [str(err)])
     response = Response(html, mimetype="text/html")
@@ -271,12 +270,10 @@ def train(study_id: int):
     """Train the pair classifier from this study's labels; show its model card."""
     study = _study(study_id)
     s = db.session()
-    records = exports.gaitweb_records(exports.tidy_responses(s, study))
     walks = {p.code: (p.walk_path, (p.walk_report or {}).get("asf")) for p in study.participants if p.walk_path}
     versions = Path(current_app.config["DATA_DIR"]) / "models" / f"study-{study.id}"
     try:
-        model_dir, card = pipeline.train_model(pipeline.gaitweb(records.to_dict("records"), study.name), walks,
-                                               versions)
+        model_dir, card = pipeline.train_model(exports.study_gaitweb(s, study), walks, versions)
     except GaitwebError as err:
         return study_page_error(study_id, [str(err)])
     s.add(ModelCard(study_id=study.id, path=str(model_dir), card=card))
