@@ -12,7 +12,6 @@ import json
 import os
 import shutil
 import subprocess
-import tempfile
 from collections.abc import Iterable
 from contextlib import contextmanager
 from pathlib import Path
@@ -21,6 +20,7 @@ import imageio.v2 as imageio
 import numpy as np
 from PIL import Image
 
+from motion.atomic import atomic_path as _atomic_path
 from motion.errors import GaitwebError
 
 CRF = 20
@@ -33,18 +33,12 @@ class VideoError(GaitwebError):
 
 @contextmanager
 def atomic_path(path: str | os.PathLike, suffix: str | None = None):
-    """Yield a temporary path beside ``path`` (same extension, so tools pick the format) and rename it
-    onto ``path`` only when the block finishes without error."""
+    """:func:`motion.atomic.atomic_path` (same extension, renamed in only on success), creating the
+    target's folder first: a cache's ``<k[:2]>`` folders appear on their first write."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.stem}.", suffix=suffix or path.suffix, dir=path.parent)
-    os.close(fd)
-    try:
-        yield Path(tmp)
-        os.replace(tmp, path)
-    finally:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
+    with _atomic_path(path, suffix) as tmp:
+        yield tmp
 
 
 def write_video(frames: Iterable[np.ndarray], path: str | os.PathLike, fps: float) -> int:
