@@ -239,7 +239,8 @@ class GaitDatabase:
                 _skeleton_from_json(index["skeleton"]), reference)):
             index = {}
         known = index.get("files", {})
-        files, skipped, entries, info = {}, {}, [], []
+        files, skipped, info = {}, {}, []
+        entries: list[Entry | Path] = []
         (cache / ENTRIES).mkdir(parents=True, exist_ok=True)
         for path in sorted(p for p in root.rglob("*") if p.suffix.lower() in MOTION_SUFFIXES
                            and CACHE_DIR not in p.relative_to(root).parts and p.is_file()):
@@ -255,7 +256,8 @@ class GaitDatabase:
                 files[rel] = record | {"skipped": old["skipped"]}
                 continue
             if stored.exists():
-                entry = _load_entry(stored)
+                # read the cached entry only when needed: for its cycle count, or to rebuild the packed arrays
+                entry = stored if old.get("sha256") == sha and "n_cycles" in old else _load_entry(stored)
             else:
                 if progress:
                     progress(rel)
@@ -266,17 +268,19 @@ class GaitDatabase:
                     files[rel] = record | {"skipped": str(err)}
                     continue
                 _save_entry(stored, entry)
-            files[rel] = record | {"n_cycles": entry.n_cycles}
+            n_cycles = old["n_cycles"] if isinstance(entry, Path) else entry.n_cycles
+            files[rel] = record | {"n_cycles": n_cycles}
             entries.append(entry)
-            info.append({"id": rel, "source": str(path), "sha256": sha, "n_cycles": entry.n_cycles})
+            info.append({"id": rel, "source": str(path), "sha256": sha, "n_cycles": n_cycles})
         if not entries:
             raise GaitwebError(f"{root}: no usable walk in the gait database folder "
                                f"({len(skipped)} files skipped)")
         order = [i["sha256"] for i in info]
         if index.get("packed") != order or not all((cache / f"{name}.npy").exists() for name in PACKED):
-            database = cls.from_entries(entries, info, reference, skipped=skipped, folder=root)
-            database.write_packed(cache)
-        _write_index(cache, {"version": CACHE_VERSION, "n_samples": entries[0].rotations.shape[0] - 1,
+            entries = [_load_entry(e) if isinstance(e, Path) else e for e in entries]
+            cls.from_entries(entries, info, reference, skipped=skipped, folder=root).write_packed(cache)
+        n_samples = np.load(cache / "rotations.npy", mmap_mode="r").shape[1] - 1
+        _write_index(cache, {"version": CACHE_VERSION, "n_samples": n_samples,
                              "skeleton": _skeleton_json(reference), "files": files, "packed": order,
                              "info": info})
         return cls.load_packed(cache, skipped=skipped, folder=root)
