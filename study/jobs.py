@@ -24,7 +24,7 @@ from sqlalchemy.exc import SQLAlchemyError
 from sqlalchemy.orm import Session
 
 from . import db, pipeline
-from .models import Job, Participant, Study, Trial
+from .models import Job, Participant, Study, Trial, walk_files
 
 STALE_AFTER = timedelta(seconds=60)
 HEARTBEAT_EVERY = STALE_AFTER / 4
@@ -178,7 +178,7 @@ def run(app: Flask, job_id: int) -> None:
         trials = s.scalars(select(Trial).join(Participant, Trial.participant_id == Participant.id).where(Participant.study_id == study.id)
                            .order_by(Trial.id)).all()
         context = pipeline.RenderContext(
-            walks={p.code: (p.walk_path, (p.walk_report or {}).get("asf")) for p in people.values() if p.walk_path},
+            walks=walk_files(people.values()),
             avatars={p.code: p.avatar for p in people.values()}, cycles_per_clip=study.cycles_per_clip,
             clip_cache=str(clip_cache(app)))
         keys = {trial.id: video_key(trial, study, people) for trial in trials}

@@ -7,6 +7,7 @@ Invitation tokens are stored only as sha256 hashes.
 
 from __future__ import annotations
 
+from collections.abc import Iterable
 from datetime import UTC, datetime
 
 from sqlalchemy import (
@@ -125,6 +126,12 @@ class Participant(Base):
     trials: Mapped[list[Trial]] = relationship(
         back_populates="participant", order_by="Trial.position", foreign_keys="Trial.participant_id",
         cascade="all, delete-orphan")
+
+
+def walk_files(people: Iterable[Participant]) -> dict[str, tuple[str, str | None]]:
+    """Code → (walk path, stored ASF path or None) of the people with a walk attached: the ``walks`` that
+    rendering and training take."""
+    return {p.code: (p.walk_path, (p.walk_report or {}).get("asf")) for p in people if p.walk_path}
 
 
 class Trial(Base):

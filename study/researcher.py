@@ -27,7 +27,7 @@ from werkzeug.security import check_password_hash
 from motion.errors import GaitwebError
 
 from . import db, exports, jobs, operations, pipeline
-from .models import Job, ModelCard, Participant, Researcher, Study
+from .models import Job, ModelCard, Participant, Researcher, Study, walk_files
 from .participant import withdraw_participant
 from .plan import CONDITIONS
 from .security import clear_login_failures, login_blocked, login_key, record_login_failure
@@ -270,7 +270,7 @@ def train(study_id: int):
     """Train the pair classifier from this study's labels; show its model card."""
     study = _study(study_id)
     s = db.session()
-    walks = {p.code: (p.walk_path, (p.walk_report or {}).get("asf")) for p in study.participants if p.walk_path}
+    walks = walk_files(study.participants)
     versions = Path(current_app.config["DATA_DIR"]) / "models" / f"study-{study.id}"
     try:
         model_dir, card = pipeline.train_model(exports.study_gaitweb(s, study), walks, versions)
