@@ -9,9 +9,7 @@ CMU take's subject (``16_15.amc`` → ``16.asf``); ``asf=`` overrides.
 
 from __future__ import annotations
 
-import os
 import re
-import tempfile
 from dataclasses import dataclass
 from os import PathLike
 from pathlib import Path
@@ -19,7 +17,7 @@ from pathlib import Path
 from .errors import MotionFormatError
 from .formats import decode_text, unit_scale
 from .formats.asfamc import AsfSkeleton, read_amc, read_asf
-from .formats.bvh import format_bvh, read_bvh
+from .formats.bvh import read_bvh, write_bvh
 from .motion import Motion
 
 #: Bytes read to recognise a file's format.
@@ -120,22 +118,7 @@ def find_asf(amc_path: str | PathLike) -> Path:
 
 def save_bvh(motion: Motion, path: str | PathLike) -> None:
     """Write ``motion`` as BVH atomically: a temporary file in the same folder, then a rename."""
-    path = Path(path)
-    text = format_bvh(motion)
-    try:
-        fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
-    except OSError as err:
-        raise MotionFormatError(f"cannot write: {err.strerror or err}", path) from err
-    try:
-        with os.fdopen(fd, "w", encoding="utf-8", newline="\n") as fh:
-            fh.write(text)
-        os.replace(tmp, path)
-    except OSError as err:
-        Path(tmp).unlink(missing_ok=True)
-        raise MotionFormatError(f"cannot write: {err.strerror or err}", path) from err
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
+    write_bvh(motion, path)
 
 
 def _head(path: Path) -> str:

@@ -24,8 +24,6 @@ both back.
 from __future__ import annotations
 
 import json
-import os
-import tempfile
 from dataclasses import asdict, dataclass
 from os import PathLike
 from pathlib import Path
@@ -34,6 +32,7 @@ import numpy as np
 import pandas as pd
 from scipy.signal import lfilter
 
+from .atomic import atomic_path
 from .errors import GaitwebError
 from .formats.kinect import SENSORS
 from .motion import INFERRED, NOT_TRACKED, TRACKED, Motion
@@ -277,18 +276,11 @@ def _drop(points: np.ndarray, lost: np.ndarray, mode: str) -> np.ndarray:
 
 def _atomic_write(path: str | PathLike, write) -> None:
     """Call ``write(temporary_path)`` then rename onto ``path``, so a failure leaves nothing half-written."""
-    path = Path(path)
     try:
-        fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+        with atomic_path(path) as tmp:
+            write(tmp)
     except OSError as err:
         raise GaitwebError(f"{path}: cannot write: {err.strerror or err}") from err
-    os.close(fd)
-    try:
-        write(tmp)
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
 
 
 def _tracking_of(motion: Motion) -> np.ndarray:

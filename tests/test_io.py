@@ -142,7 +142,7 @@ def test_save_bvh_failure_mid_write_leaves_old_file(tmp_path: Path, shared_data:
         assert Path(src).read_text().startswith("HIERARCHY")  # the full text went to the temporary
         raise OSError("disk full")
 
-    monkeypatch.setattr(io.os, "replace", broken_replace)
+    monkeypatch.setattr("os.replace", broken_replace)
     with pytest.raises(MotionFormatError, match="take.bvh: cannot write: disk full"):
         io.save_bvh(motion, out)
     assert out.read_text() == "old content"

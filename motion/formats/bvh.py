@@ -36,6 +36,7 @@ from os import PathLike
 import numpy as np
 from scipy.spatial.transform import Rotation
 
+from ..atomic import atomic_path
 from ..errors import GaitwebError, MotionFormatError
 from ..motion import Motion
 from ..skeleton import Skeleton
@@ -476,10 +477,14 @@ def _bridge(motion: Motion, start: int, stop: int) -> Motion:
 
 # ----------------------------------------------------------------------------- writing
 def write_bvh(motion: Motion, path: str | PathLike) -> None:
-    """Write ``motion`` as a BVH file in metres (see :func:`format_bvh`)."""
+    """Write ``motion`` as a BVH file in metres (see :func:`format_bvh`), atomically: a failure leaves no
+    half-written file, and a write error is a :class:`MotionFormatError` naming the file."""
     text = format_bvh(motion)
-    with open(path, "w", encoding="utf-8", newline="\n") as fh:
-        fh.write(text)
+    try:
+        with atomic_path(path) as tmp:
+            tmp.write_text(text, encoding="utf-8", newline="\n")
+    except OSError as err:
+        raise MotionFormatError(f"cannot write: {err.strerror or err}", path) from err
 
 
 def format_bvh(motion: Motion) -> str:
