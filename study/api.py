@@ -173,17 +173,12 @@ def finish():
 @login_required
 def study_progress(study_id: int):
     """Live progress of a study, polled by the researcher's study page."""
-    study = db.session().get(Study, study_id)
-    if study is None:
-        abort(404)
-    return jsonify(exports.progress(db.session(), study))
+    return jsonify(exports.progress(db.session(), db.get_or_404(Study, study_id)))
 
 
 @api.get("/jobs/<int:job_id>")
 @login_required
 def job_progress(job_id: int):
     """Progress of a background job, polled by the researcher's study page."""
-    job = db.session().get(Job, job_id)
-    if job is None:
-        abort(404)
+    job = db.get_or_404(Job, job_id)
     return jsonify(id=job.id, status=job.status, done=job.done, total=job.total, message=job.message)

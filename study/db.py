@@ -14,7 +14,7 @@ from pathlib import Path
 
 from alembic import command
 from alembic.config import Config as AlembicConfig
-from flask import Flask, current_app, g
+from flask import Flask, abort, current_app, g
 from sqlalchemy import Engine, create_engine, event
 from sqlalchemy.orm import Session, sessionmaker
 
@@ -84,6 +84,14 @@ def session() -> Session:
     if "db_session" not in g:
         g.db_session = current_app.extensions["gaitweb.sessions"]()
     return g.db_session
+
+
+def get_or_404(model: type, ident: object):
+    """The row of ``model`` with primary key ``ident`` in the current session; a 404 when there is none."""
+    row = session().get(model, ident)
+    if row is None:
+        abort(404)
+    return row
 
 
 @contextmanager

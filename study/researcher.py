@@ -87,10 +87,7 @@ def create_study():
 
 
 def _study(study_id: int) -> Study:
-    study = db.session().get(Study, study_id)
-    if study is None:
-        abort(404)
-    return study
+    return db.get_or_404(Study, study_id)
 
 
 def _participant(study: Study, participant_id: int) -> Participant:
