@@ -7,6 +7,11 @@ use (``gaitweb features --descriptor KIND``, ``gaitweb train --descriptor KIND``
 * ``robust-body``      the 19 plus cadence, stride and step width per leg length and the leg length in
                        metres (:func:`analysis.robust.body_cycles`): identifies people better on one sensor,
                        partly by body size, which is not gait (docs/identity.md);
+* ``robust-curves``    the 19 plus the shape of the walk (:func:`analysis.robust.curve_cycles`): hip and knee
+                       flexion and arm swing sampled over the cycle, stride and step width per leg length,
+                       trunk lean; compared by :func:`descriptor_distances`, where the 19 robust features,
+                       each curve and each scalar weigh as one group. The best gait descriptor for telling
+                       people apart (docs/identity.md); no body size, nothing learned;
 * ``robust-weighted``  the same 19 numbers, meant to be standardized and weighted by repeatability weights
                        learned on labelled walks (:class:`analysis.robust.RepeatabilityWeighting`); this
                        module returns them raw, the learner that holds the weights applies them
@@ -31,17 +36,30 @@ from motion.motion import Motion
 from .descriptor import (
     DESCRIPTOR_NAMES,
     DESCRIPTOR_VERSION,
+    PHASE_COLUMNS,
     DescriptorError,
     describe_cycles,
     mean_descriptor,
 )
-from .robust import BODY_NAMES, DEFAULT_CUTOFF_HZ, ROBUST_NAMES, ROBUST_VERSION, body_cycles, robust_cycles
+from .evaluation import feature_distances
+from .robust import (
+    BODY_NAMES,
+    CURVE_GROUPS,
+    CURVE_NAMES,
+    DEFAULT_CUTOFF_HZ,
+    ROBUST_NAMES,
+    ROBUST_VERSION,
+    body_cycles,
+    curve_cycles,
+    robust_cycles,
+)
 
 
 @dataclass(frozen=True)
 class DescriptorKind:
     """A descriptor: its feature names, version (model cards record it), whether it uses both feet's cycles,
-    how one segment's cycles become rows and how rows become the walk's vector."""
+    how one segment's cycles become rows and how rows become the walk's vector. ``groups`` names each
+    feature's group for :func:`descriptor_distances` (empty: every feature is its own group)."""
 
     name: str
     names: tuple[str, ...]
@@ -51,6 +69,15 @@ class DescriptorKind:
     per_cycle: Callable[[Motion, list[GaitCycle], str], np.ndarray]
     mean: Callable[[np.ndarray], np.ndarray]
     summary: str
+    groups: tuple[str, ...] = ()
+
+    def column_weights(self) -> np.ndarray:
+        """Per-feature weight 1/√(size of its group), so each group weighs as one z-scored feature."""
+        if not self.groups:
+            return np.ones(len(self.names))
+        labels, sizes = np.unique(self.groups, return_counts=True)
+        size = dict(zip(labels, sizes, strict=True))
+        return np.array([1.0 / np.sqrt(size[g]) for g in self.groups])
 
 
 def _paper(motion: Motion, cycles: list[GaitCycle], foot: str) -> np.ndarray:
@@ -62,8 +89,16 @@ def _robust(motion: Motion, cycles: list[GaitCycle], foot: str) -> np.ndarray:
 
 
 def _robust_body(motion: Motion, cycles: list[GaitCycle], foot: str) -> np.ndarray:
-    ordered = [c for side in ("left", "right") for c in cycles if c.foot == side]   # robust_cycles' row order
-    return np.hstack([_robust(motion, cycles, foot), body_cycles(motion, ordered)])
+    return np.hstack([_robust(motion, cycles, foot), body_cycles(motion, _both_feet_ordered(cycles))])
+
+
+def _both_feet_ordered(cycles: list[GaitCycle]) -> list[GaitCycle]:
+    """Left-foot cycles, then right-foot ones: the row order of :func:`analysis.robust.robust_cycles`."""
+    return [c for side in ("left", "right") for c in cycles if c.foot == side]
+
+
+def _robust_curves(motion: Motion, cycles: list[GaitCycle], foot: str) -> np.ndarray:
+    return np.hstack([_robust(motion, cycles, foot), curve_cycles(motion, _both_feet_ordered(cycles))])
 
 
 def _linear_mean(rows: np.ndarray) -> np.ndarray:
@@ -78,6 +113,9 @@ DESCRIPTOR_KINDS: dict[str, DescriptorKind] = {
                        "19 robust features (low-passed, relative phases, leg-normalized), both feet"),
         DescriptorKind("robust-body", ROBUST_NAMES + BODY_NAMES, ROBUST_VERSION, True, False, _robust_body,
                        _linear_mean, "the robust features plus cadence, stride, step width and leg length"),
+        DescriptorKind("robust-curves", ROBUST_NAMES + CURVE_NAMES, ROBUST_VERSION, True, False, _robust_curves,
+                       _linear_mean, "the robust features plus hip, knee and arm curves, stride, step width and "
+                       "trunk lean, weighed by group", ("robust",) * len(ROBUST_NAMES) + CURVE_GROUPS),
         DescriptorKind("robust-weighted", ROBUST_NAMES, ROBUST_VERSION, True, True, _robust, _linear_mean,
                        "the 19 robust features, weighted by repeatability learned on labelled walks"),
     )
@@ -121,3 +159,10 @@ def describe_per_cycle(walk: Motion | RecordingCycles, kind: str = "paper", *, f
 def describe(walk: Motion | RecordingCycles, kind: str = "paper", *, foot: str = "left") -> np.ndarray:
     """The walk's ``kind`` vector: the mean of its per-cycle rows over all usable segments."""
     return descriptor_kind(kind).mean(describe_per_cycle(walk, kind, foot=foot))
+
+
+def descriptor_distances(X: np.ndarray, kind: str) -> np.ndarray:
+    """Pairwise distances (n, n) between walks' ``kind`` vectors: each feature z-scored over the rows (the
+    paper's phases compared circularly), each group of the kind weighing as one feature."""
+    spec = descriptor_kind(kind)
+    return feature_distances(X, PHASE_COLUMNS if kind == "paper" else None, weights=spec.column_weights())

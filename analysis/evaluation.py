@@ -279,9 +279,11 @@ def summary(reports: dict[str, dict[str, pd.DataFrame]]) -> dict:
     return out
 
 
-def feature_distances(X: np.ndarray, circular: np.ndarray | None = None) -> np.ndarray:
+def feature_distances(X: np.ndarray, circular: np.ndarray | None = None, weights: np.ndarray | None = None
+                      ) -> np.ndarray:
     """Pairwise distances (n, n) between feature rows, each feature z-scored over the rows; ``circular``
-    columns (phases, radians) use the wrapped difference scaled by their circular standard deviation."""
+    columns (phases, radians) use the wrapped difference scaled by their circular standard deviation;
+    ``weights`` (per feature) multiply the z-scored differences."""
     X = np.asarray(X, dtype=np.float64)
     diff = X[:, None, :] - X[None, :, :]
     linear = np.ones(X.shape[1], dtype=bool)
@@ -292,6 +294,8 @@ def feature_distances(X: np.ndarray, circular: np.ndarray | None = None) -> np.n
         diff[..., circular] /= np.where(spread > 0, spread, 1.0)
     spread = X[:, linear].std(axis=0)
     diff[..., linear] /= np.where(spread > 0, spread, 1.0)
+    if weights is not None:
+        diff *= np.asarray(weights, dtype=np.float64)
     return np.linalg.norm(diff, axis=-1)
 
 

@@ -113,7 +113,7 @@ def walking_axis(pos: np.ndarray, motion: Motion) -> np.ndarray:
     return axis * sign[:, None]
 
 
-def _frames(motion: Motion) -> dict[str, np.ndarray]:
+def frame_series(motion: Motion) -> dict[str, np.ndarray]:
     """Per-frame series (F,) the signature samples: angles, ankle separations, wrist excursions."""
     pos = motion.world_positions()
     sk = motion.skeleton
@@ -155,9 +155,9 @@ def leg_length(motion: Motion) -> float:
     return float(np.nanmedian(np.stack(lengths), axis=1).reshape(2, 2).sum(axis=1).mean())
 
 
-def _sample(series: np.ndarray, found: Sequence[GaitCycle]) -> np.ndarray:
-    """(cycles, N_PHASE) samples of a per-frame series at uniform phases of each cycle (linear in frames)."""
-    phase = np.linspace(0.0, 1.0, N_PHASE)
+def sample_cycles(series: np.ndarray, found: Sequence[GaitCycle], n_phase: int = N_PHASE) -> np.ndarray:
+    """(cycles, n_phase) samples of a per-frame series at uniform phases of each cycle (linear in frames)."""
+    phase = np.linspace(0.0, 1.0, n_phase)
     at = np.array([c.start_frame + phase * (c.end_frame - c.start_frame) for c in found])
     frames = np.arange(len(series))
     good = np.isfinite(series)
@@ -177,21 +177,21 @@ def kinematic_signature(motion: Motion, *, cutoff_hz: float = CUTOFF_HZ) -> Kine
     found = {s: [c for c in cycles(filtered) if c.foot == s] for s in SIDES}
     if not any(found.values()):
         raise NotEnoughDataError(f"{motion.source or 'motion'}: no complete gait cycle for the kinematic signature")
-    series = _frames(filtered)
+    series = frame_series(filtered)
     legs = leg_length(filtered)
     curves = {}
     for name in CURVES:
-        per_side = np.stack([_sample(series[f"{name}_{s}"], found[s]).mean(axis=0) for s in SIDES if found[s]])
+        per_side = np.stack([sample_cycles(series[f"{name}_{s}"], found[s]).mean(axis=0) for s in SIDES if found[s]])
         curves[name] = (np.nanmean(per_side, axis=0) if np.isfinite(per_side).all(axis=1).any()
                         else np.full(N_PHASE, np.nan))
     every = [c for s in SIDES for c in found[s]]
-    arm = [np.ptp(_sample(series[f"arm_{s}"], every), axis=1) for s in SIDES]
+    arm = [np.ptp(sample_cycles(series[f"arm_{s}"], every), axis=1) for s in SIDES]
     scalars = {
         "arm_swing": _finite_median(np.concatenate(arm)) / legs,
         "cadence": 120.0 / float(np.median([c.duration_s for c in every])),
-        "stride": _finite_median(np.ptp(_sample(series["ankles_forward"], every), axis=1)) / legs,
-        "step_width": _finite_median(_sample(series["ankles_lateral"], every)) / legs,
-        "trunk_lean": _finite_median(_sample(series["trunk"], every)),
+        "stride": _finite_median(np.ptp(sample_cycles(series["ankles_forward"], every), axis=1)) / legs,
+        "step_width": _finite_median(sample_cycles(series["ankles_lateral"], every)) / legs,
+        "trunk_lean": _finite_median(sample_cycles(series["trunk"], every)),
     }
     return KinematicSignature(curves, scalars, {s: len(found[s]) for s in SIDES})
 

@@ -20,6 +20,14 @@ T·√(g/leg), the stride length and the step width per leg length, and the leg 
 size, which identifies a person on one sensor (F = 57–134 on the Kinect walks, the strongest feature) but is
 not gait; the ``robust-body`` descriptor kind says so in its name.
 
+``curve_cycles`` adds, per cycle, the shape of the walk from the kinematic signature's per-frame series
+(:mod:`analysis.kinematics`, positions only, so Kinect and mocap agree): the cycling leg's hip and knee
+flexion and its side's wrist fore-aft excursion (per leg length) at ``CURVE_SAMPLES`` phases from toe-off
+to toe-off, the stride (range of the ankle separation along the walking direction) and step width per leg
+length, and the trunk lean. These are gait, not body size: the leg length only divides.
+:data:`CURVE_GROUPS` splits them into groups that each weigh as much as the 19 robust features together in a
+distance (``analysis.descriptors``: the ``robust-curves`` descriptor).
+
 ``RepeatabilityWeighting`` then learns, on a training set of several walks per person, how much each
 feature tells people apart (one-way ANOVA F = between / within-subject variance) and weights the
 standardized features by √max(F − 1, 0): a feature that varies as much within a person as between
@@ -38,6 +46,7 @@ from sklearn.preprocessing import StandardScaler
 from motion.filters import lowpass
 from motion.motion import Motion
 
+from . import kinematics
 from .descriptor import (
     ANGLES,
     DESCRIPTOR_NAMES,
@@ -62,6 +71,18 @@ ROBUST_NAMES: tuple[str, ...] = (
 the phase after the left hip's; hand distance / leg length per quarter; v / √(g·leg) per quarter."""
 BODY_NAMES: tuple[str, ...] = ("cycle_duration_froude", "stride_length_per_leg", "step_width_per_leg", "leg_length_m")
 """4 names: T·√(g/leg) [1], stride / leg [1], median step width / leg [1], leg length [m]."""
+CURVE_SAMPLES = 11
+CURVE_SERIES = {"hip_flexion": "hip", "knee_flexion": "knee", "wrist_forward_per_leg": "arm"}
+CURVE_NAMES: tuple[str, ...] = (
+    *(f"{curve}_p{round(100 * phase):03d}" for curve in CURVE_SERIES for phase in np.linspace(0, 1, CURVE_SAMPLES)),
+    "ankle_stride_per_leg", "ankle_step_width_per_leg", "trunk_lean",
+)
+"""36 names: the cycling leg's hip and knee flexion [rad] and its wrist's fore-aft position from the pelvis [leg
+lengths] at phases 0, 0.1, …, 1 of the cycle; stride and step width from the ankles [leg lengths]; trunk lean
+[rad]."""
+CURVE_GROUPS: tuple[str, ...] = (*(g for g in CURVE_SERIES for _ in range(CURVE_SAMPLES)),
+                                 "stride", "step_width", "trunk_lean")
+"""The group of each of :data:`CURVE_NAMES` (a curve is one group, each scalar its own)."""
 QUARTER_COLUMNS = np.arange(len(ROBUST_NAMES) - 2 * QUARTERS, len(ROBUST_NAMES))
 
 
@@ -165,3 +186,28 @@ def body_cycles(motion: Motion, cycles: Sequence[CycleLike]) -> np.ndarray:
         duration = (c.end_frame - c.start_frame) / motion.fps
         rows.append([duration * np.sqrt(GRAVITY / leg_m), stride / leg_m, width / leg_m, leg_m])
     return np.array(rows, dtype=np.float64).reshape(-1, len(BODY_NAMES))
+
+
+def curve_cycles(motion: Motion, cycles: Sequence[CycleLike]) -> np.ndarray:
+    """Per-cycle (n, 36) :data:`CURVE_NAMES` of ``cycles`` (either foot; each row follows its own foot's leg
+    and arm), from the low-passed positions; a DescriptorError when the skeleton lacks a joint they need."""
+    smooth = lowpass(motion, cutoff_hz=min(kinematics.CUTOFF_HZ, 0.45 * motion.fps))
+    series = kinematics.frame_series(smooth)
+    leg_m = kinematics.leg_length(smooth)
+    rows = []
+    for side in ("left", "right"):
+        side_cycles = [c for c in cycles if c.foot == side]
+        if not side_cycles:
+            continue
+        curves = [kinematics.sample_cycles(series[f"{key}_{side}"], side_cycles, CURVE_SAMPLES) for key in CURVE_SERIES.values()]
+        curves[-1] = curves[-1] / leg_m
+        stride = np.ptp(kinematics.sample_cycles(series["ankles_forward"], side_cycles), axis=1) / leg_m
+        width = np.nanmedian(kinematics.sample_cycles(series["ankles_lateral"], side_cycles), axis=1) / leg_m
+        trunk = np.nanmedian(kinematics.sample_cycles(series["trunk"], side_cycles), axis=1)
+        rows.append(np.column_stack([*curves, stride, width, trunk]))
+    features = np.vstack(rows) if rows else np.empty((0, len(CURVE_NAMES)))
+    if not np.isfinite(features).all():
+        lacking = sorted({CURVE_GROUPS[i] for i in np.flatnonzero(~np.isfinite(features).all(axis=0))})
+        raise DescriptorError(f"{motion.source or 'motion'}: no {', '.join(lacking)} (they need a wrist, hand or "
+                              "elbow and a neck, chest or head)")
+    return features
