@@ -48,6 +48,8 @@ def _file_features(path: Path, kind: str, robust: bool, foot: str, plots: Path |
              "foot": "both" if spec.both_feet else foot,
              "segments": [s.index for s in recording.usable], "n_segments": len(recording.segments),
              "descriptor": [float(v) for v in spec.mean(per_cycle)], "names": list(spec.names)}
+    if spec.groups:
+        entry["groups"] = list(spec.groups)      # each group weighs as one feature in a distance
     if robust:
         entry["robust"] = [float(v) for v in describe(recording, "robust")]
         entry["robust_names"] = list(ROBUST_NAMES)
@@ -78,7 +80,10 @@ def _weights_from(table: Path, kind: str, foot: str) -> RepeatabilityWeighting:
 @click.option("--csv", "as_csv", is_flag=True, help="CSV, one row per file.")
 @click.option("--descriptor", "kind", type=click.Choice(list(DESCRIPTOR_KINDS)), default="paper", show_default=True,
               help="paper: the paper's 24 numbers; robust: 19 noise-robust features over both feet's cycles; "
-                   "robust-weighted: those weighted by repeatability (needs --weights-from).")
+                   "robust-body: those plus cadence, stride, step width and leg length (partly body size); "
+                   "robust-curves: the 19 plus hip, knee and arm curves over the cycle, stride, step width and "
+                   "trunk lean, to compare by group (the best gait descriptor for telling people apart, "
+                   "docs/identity.md); robust-weighted: the 19 weighted by repeatability (needs --weights-from).")
 @click.option("--robust", is_flag=True, help="Also add the robust features (both feet).")
 @click.option("--weights-from", "weights_table", type=click.Path(exists=True, dir_okay=False, path_type=Path),
               help="subject,file CSV of labelled walks (paths relative to it): learn repeatability weights on "

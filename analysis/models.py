@@ -45,7 +45,10 @@ from .classifier import (
     candidate_models,
     stack_pairs,
 )
-from .descriptor import DESCRIPTOR_NAMES, DESCRIPTOR_VERSION, describe
+from .descriptor import describe
+from .descriptors import describe as describe_kind
+from .descriptors import descriptor_kind as registered_kind
+from .descriptors import descriptor_names
 from .evaluation import (
     DEFAULT_SPLITS,
     SELECTED_NAME,
@@ -60,8 +63,6 @@ from .evaluation import (
 from .gaitweb import GaitWeb
 from .robust import (
     DEFAULT_CUTOFF_HZ,
-    ROBUST_NAMES,
-    ROBUST_VERSION,
     RepeatabilityWeighting,
     robust_cycles,
     robust_features,
@@ -77,9 +78,11 @@ class ModelError(GaitwebError):
     """A model file or card is missing, unreadable or incompatible with this installation."""
 
 
-DESCRIPTOR_KINDS = ("paper", "robust", "robust-weighted")
+DESCRIPTOR_KINDS = ("paper", "robust", "robust-weighted", "robust-curves")
 """Per-gait features a model can take: the paper's 24 numbers; `analysis.robust.robust_features` (19,
-both feet); the robust features weighted by their within-walk repeatability (learned at training)."""
+both feet); the robust features weighted by their within-walk repeatability (learned at training); the
+robust features with the walk's hip, knee and arm curves, stride, step width and trunk lean
+(`analysis.descriptors`, 55)."""
 
 
 @dataclass(frozen=True)
@@ -106,17 +109,19 @@ class FeatureSettings:
 
     @property
     def feature_names(self) -> tuple[str, ...]:
-        return DESCRIPTOR_NAMES if self.descriptor == "paper" else ROBUST_NAMES
+        return descriptor_names(self.descriptor)
 
     @property
     def feature_version(self) -> int:
-        return DESCRIPTOR_VERSION if self.descriptor == "paper" else ROBUST_VERSION
+        return registered_kind(self.descriptor).version
 
     def features(self, motion: Motion, weighting: RepeatabilityWeighting | None = None) -> np.ndarray:
         """The feature vector of one walk under these settings (``weighting``: the model's, for
         ``robust-weighted``)."""
         if self.descriptor == "paper":
             return describe(motion, foot=self.foot)
+        if self.descriptor == "robust-curves":
+            return describe_kind(motion, self.descriptor)
         features = robust_features(motion, cutoff_hz=self.cutoff_hz)
         if self.descriptor == "robust-weighted":
             if weighting is None:

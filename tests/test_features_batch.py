@@ -98,6 +98,38 @@ def test_registry_kinds_match_their_names_and_the_direct_functions(shared_data):
     assert 2.0 < duration_froude < 6.0                                       # T·√(g/leg) of 1.0–1.6 s cycles
 
 
+def test_robust_curves_are_the_robust_features_plus_a_plausible_walk_shape(shared_data):
+    from analysis.robust import CURVE_NAMES, CURVE_SAMPLES
+
+    recording = recording_cycles(load_segments(shared_data / WALKS[1]))
+    curves = describe(recording, "robust-curves")
+    np.testing.assert_allclose(curves[:19], describe(recording, "robust"), rtol=1e-12)
+    shape = dict(zip(CURVE_NAMES, curves[19:], strict=True))
+    knee = np.array([shape[f"knee_flexion_p{p:03d}"] for p in range(0, 101, 100 // (CURVE_SAMPLES - 1))])
+    hip = np.array([shape[f"hip_flexion_p{p:03d}"] for p in range(0, 101, 100 // (CURVE_SAMPLES - 1))])
+    assert 0.4 < np.ptp(knee) < 1.5 and 0.3 < np.ptp(hip) < 1.0          # radians over a Kinect v2 cycle
+    assert abs(knee[0] - knee[-1]) < 0.25                                 # toe-off to toe-off: ends meet
+    assert 0.5 < shape["ankle_stride_per_leg"] < 2.5 and 0 < shape["ankle_step_width_per_leg"] < 0.5
+    assert abs(shape["trunk_lean"]) < 0.5
+
+
+def test_robust_curves_groups_weigh_as_one_feature_each(shared_data):
+    from analysis.descriptors import descriptor_distances, descriptor_kind
+
+    spec = descriptor_kind("robust-curves")
+    weights = spec.column_weights()
+    for group in set(spec.groups):
+        assert np.sum(weights[np.array(spec.groups) == group] ** 2) == pytest.approx(1.0)
+    result = CliRunner().invoke(gaitweb, ["features", *(str(shared_data / w) for w in WALKS), "--json",
+                                          "--descriptor", "robust-curves"])
+    assert result.exit_code == 0, result.output
+    entries = json.loads(result.stdout)
+    assert [len(e["descriptor"]) for e in entries] == [len(spec.names)] * 2 and entries[0]["groups"] == list(spec.groups)
+    X = np.array([e["descriptor"] for e in entries])
+    # two walks: every z-scored difference is ±2 (the spread is half the difference), so each group adds 2²
+    assert descriptor_distances(X, "robust-curves")[0, 1] == pytest.approx(2 * np.sqrt(len(set(spec.groups))))
+
+
 def test_robust_weighted_needs_labelled_walks(shared_data):
     result = CliRunner().invoke(gaitweb, ["features", str(shared_data / WALKS[1]), "--descriptor", "robust-weighted"])
     assert result.exit_code == 2 and "--weights-from" in result.output

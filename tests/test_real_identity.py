@@ -1,5 +1,6 @@
 """On the real walks in ../shared/data, walks of one person are nearer in descriptor space than walks of
-different people: rank-1 identification for the paper's descriptor and the robust variant.
+different people: rank-1 identification for the paper's descriptor, the robust variants and the CLI's best
+gait descriptor, ``robust-curves`` (goals of issue 11: ≥ 0.80 on the Kinect v2 people, ≥ 0.70 on Kinect v1).
 
 Threshold: a one-sided exact binomial test against chance at α = 0.05. Chance is the rate at which a
 random other walk is the same person's (1/(n−1) for two walks per person); the test demands at least the
@@ -23,7 +24,7 @@ from scipy.stats import binom, mannwhitneyu
 from sklearn.feature_selection import f_classif
 
 from analysis.descriptor import PHASE_COLUMNS, DescriptorError
-from analysis.descriptors import describe
+from analysis.descriptors import describe, descriptor_distances
 from analysis.evaluation import feature_distances, rank1_chance, rank1_identification
 from analysis.robust import RepeatabilityWeighting
 from motion.cycles import recording_cycles
@@ -53,7 +54,7 @@ def _walks(data: Path) -> dict[str, list[tuple[str, Path]]]:
 def identification(shared_data: Path) -> dict[str, dict]:
     results = {}
     for dataset, walks in _walks(shared_data).items():
-        seen, subjects, paper, robust, body, skipped = set(), [], [], [], [], []
+        seen, subjects, paper, robust, body, curves, skipped = set(), [], [], [], [], [], []
         for subject, path in walks:
             digest = hashlib.sha256(path.read_bytes()).hexdigest()
             if digest in seen:
@@ -65,6 +66,7 @@ def identification(shared_data: Path) -> dict[str, dict]:
                 paper_row = describe(recording, "paper")
                 robust_row = describe(recording, "robust")
                 body_row = describe(recording, "robust-body")
+                curves_row = describe(recording, "robust-curves")
             except DescriptorError:
                 skipped.append(f"{subject}/{path.name} (no cycle)")
                 continue
@@ -72,7 +74,9 @@ def identification(shared_data: Path) -> dict[str, dict]:
             paper.append(paper_row)
             robust.append(robust_row)
             body.append(body_row)
+            curves.append(curves_row)
         subjects, paper, robust, body = np.array(subjects), np.array(paper), np.array(robust), np.array(body)
+        curves = np.array(curves)
         results[dataset] = {
             "subjects": subjects, "paper": paper, "robust": robust, "skipped": skipped,
             "paper_hits": rank1_identification(feature_distances(paper, PHASE_COLUMNS), subjects),
@@ -80,6 +84,8 @@ def identification(shared_data: Path) -> dict[str, dict]:
             "weighted_hits": _leave_one_subject_out_weighted(robust, subjects),
             "body_hits": rank1_identification(feature_distances(body), subjects),
             "body_weighted_hits": _leave_one_subject_out_weighted(body, subjects),
+            "curves_hits": rank1_identification(descriptor_distances(curves, "robust-curves"), subjects),
+            "flat_curves_hits": rank1_identification(feature_distances(curves), subjects),
             "chance": rank1_chance(subjects),
         }
     _print_table(results)
@@ -106,12 +112,13 @@ def _needed(n: int, chance: float) -> int:
 def _print_table(results: dict[str, dict]) -> None:
     print("\nrank-1 identification (nearest other walk is the same person's)")
     print(f"{'dataset':22}{'walks':>6}{'people':>7}{'chance':>8}{'needed':>8}{'paper':>8}{'robust':>8}{'weighted':>9}"
-          f"{'body':>7}{'body+w':>8}")
+          f"{'body':>7}{'body+w':>8}{'curves':>8}{'flat':>6}")
     for dataset, r in results.items():
         n = len(r["paper_hits"])
         print(f"{dataset:22}{len(r['subjects']):>6}{len(set(r['subjects'])):>7}{r['chance']:>8.3f}"
               f"{_needed(n, r['chance']) / n:>8.3f}{r['paper_hits'].mean():>8.3f}{r['robust_hits'].mean():>8.3f}"
               f"{r['weighted_hits'].mean():>9.3f}{r['body_hits'].mean():>7.3f}{r['body_weighted_hits'].mean():>8.3f}"
+              f"{r['curves_hits'].mean():>8.3f}{r['flat_curves_hits'].mean():>6.3f}"
               f"   skipped: {', '.join(r['skipped']) or '-'}")
     print("between/within-subject variance ratio F (one-way ANOVA; ~1 = no identity), median per group")
     for dataset, r in results.items():
@@ -124,7 +131,7 @@ def _print_table(results: dict[str, dict]) -> None:
 
 
 @pytest.mark.parametrize("dataset", ["Andersson Kinect v1", "UCalgary Kinect v2", "CMU mocap"])
-@pytest.mark.parametrize("variant", ["paper", "robust"])
+@pytest.mark.parametrize("variant", ["paper", "robust", "curves"])
 def test_rank1_identification_beats_chance(identification, dataset, variant):
     r = identification[dataset]
     hits = r[f"{variant}_hits"]
@@ -153,13 +160,35 @@ def test_duplicates_are_dropped(identification):
 
 # Floors measured on these walks (every segment, docs/identity.md), with a margin of about two queries:
 # robust 0.56 (Andersson v1), robust-weighted 0.79 (UCalgary v2), robust-body 0.625 (v1) and robust-body with
-# weights 0.83 (v2). The gait-only goals (0.70 v1, 0.80 v2) are not reached yet.
+# weights 0.83 (v2); they guard the older kinds against regressions.
 BEST_CLI_FLOORS = [("Andersson Kinect v1", "robust_hits", 0.43), ("UCalgary Kinect v2", "weighted_hits", 0.70),
                    ("Andersson Kinect v1", "body_hits", 0.50), ("UCalgary Kinect v2", "body_weighted_hits", 0.75)]
 
 
 @pytest.mark.parametrize(("dataset", "variant", "floor"), BEST_CLI_FLOORS)
-def test_best_cli_descriptor_keeps_its_measured_rank1(identification, dataset, variant, floor):
+def test_older_cli_descriptors_keep_their_measured_rank1(identification, dataset, variant, floor):
     hits = identification[dataset][variant]
     assert hits.mean() >= floor, f"{dataset} {variant}: rank-1 {hits.mean():.3f} below the measured floor {floor}"
     assert hits.mean() > identification[dataset]["chance"] * 5
+
+
+# Issue 11's goals for the CLI's best gait descriptor (measured: 14 of 16 on v1, 21 of 24 on v2, 8 of 10 CMU).
+GAIT_GOALS = [("Andersson Kinect v1", 0.70), ("UCalgary Kinect v2", 0.80)]
+
+
+@pytest.mark.parametrize(("dataset", "goal"), GAIT_GOALS)
+def test_best_gait_descriptor_reaches_the_identity_goal(identification, dataset, goal):
+    """``gaitweb features --descriptor robust-curves``, compared by group (nothing learned, so no person's
+    walks can leak into the comparison of its own), reaches issue 11's rank-1 goal."""
+    r = identification[dataset]
+    hits = r["curves_hits"]
+    assert hits.mean() >= goal, f"{dataset} robust-curves: {hits.sum()}/{len(hits)} rank-1 hits, goal {goal}"
+    assert hits.mean() > r["robust_hits"].mean(), "the curves must add to the robust features they extend"
+
+
+def test_the_curve_groups_matter(identification):
+    """Without the group weights (every curve sample a feature of its own) the curves drown the rest:
+    the grouped distance identifies more walks on both Kinect sets."""
+    for dataset, _ in GAIT_GOALS:
+        r = identification[dataset]
+        assert r["curves_hits"].sum() > r["flat_curves_hits"].sum(), dataset
