@@ -385,3 +385,30 @@ def test_gaitweb_output_keeps_the_query_cadence_and_stride(shared_data, shared_w
     asked, got = kinematic_signature(load(query)).scalars, kinematic_signature(motion).scalars
     assert got["cadence"] == pytest.approx(asked["cadence"], rel=0.03)
     assert got["stride"] == pytest.approx(asked["stride"], rel=0.1)
+
+
+def test_a_trained_robust_curves_model_is_taken_by_synthesis(population, tmp_path, monkeypatch):
+    """``gaitweb train --descriptor robust-curves`` makes a model synthesis accepts as its descriptor: every
+    database walk, replayed from its mean cycle, is described by that kind (55 finite numbers)."""
+    from click.testing import CliRunner
+
+    from analysis.descriptors import descriptor_names
+    from analysis.simulate import simulate_study
+    from study.cli import gaitweb
+    from synthesis.kinds import database_features
+
+    monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path / "cache"))
+    study = simulate_study(10, 2, seed=3)
+    study.write_motions(tmp_path / "motions")
+    result = CliRunner().invoke(gaitweb, ["train", str(study.to_csv(tmp_path / "study.csv")), "--motions",
+                                          str(tmp_path / "motions"), "-o", str(tmp_path / "models" / "m"),
+                                          "--repeats", "1", "--descriptor", "robust-curves", "--model", "paper-mlp"])
+    assert result.exit_code == 0, result.output + repr(result.exception)
+    model = load_model(tmp_path / "models" / "m")
+    assert model.descriptor_kind == "robust-curves" and model.card["features"]["names"] == list(
+        descriptor_names("robust-curves"))
+    database, _, held_out = population
+    X = database_features(database, model)
+    assert X.shape == (len(database), 55) and np.isfinite(X).all()
+    _, report = synthesize(held_out[0], database, model, quality=False)
+    assert report["model"]["descriptor_kind"] == "robust-curves"
