@@ -3,7 +3,9 @@
 The paper's 24-number descriptor (``analysis.descriptor``) is what synthesis selects and blends by, so a
 synthesized walk can match it and still not walk like the person. This signature measures the walk the way a
 gait lab would, from joint POSITIONS only (so Kinect v1/v2 captures, BVH and ASF/AMC all give comparable
-numbers), and shares no computation with the descriptor beyond the motion core's cycle detector:
+numbers), and shares no computation with the paper's descriptor beyond the motion core's cycle detector.
+(The ``robust-curves`` descriptor samples this module's per-frame series, :func:`frame_series`: a model of
+that kind selects by part of what this signature measures, so for it the yardstick is not independent.)
 
 * phase-normalized sagittal curves over the gait cycle (``N_PHASE`` samples from one toe-off of a foot to
   its next, averaged over that foot's cycles, then over both sides): hip flexion (thigh against the
@@ -155,7 +157,7 @@ def leg_length(motion: Motion) -> float:
     return float(np.nanmedian(np.stack(lengths), axis=1).reshape(2, 2).sum(axis=1).mean())
 
 
-def sample_cycles(series: np.ndarray, found: Sequence[GaitCycle], n_phase: int = N_PHASE) -> np.ndarray:
+def phase_samples(series: np.ndarray, found: Sequence[GaitCycle], n_phase: int = N_PHASE) -> np.ndarray:
     """(cycles, n_phase) samples of a per-frame series at uniform phases of each cycle (linear in frames)."""
     phase = np.linspace(0.0, 1.0, n_phase)
     at = np.array([c.start_frame + phase * (c.end_frame - c.start_frame) for c in found])
@@ -181,17 +183,17 @@ def kinematic_signature(motion: Motion, *, cutoff_hz: float = CUTOFF_HZ) -> Kine
     legs = leg_length(filtered)
     curves = {}
     for name in CURVES:
-        per_side = np.stack([sample_cycles(series[f"{name}_{s}"], found[s]).mean(axis=0) for s in SIDES if found[s]])
+        per_side = np.stack([phase_samples(series[f"{name}_{s}"], found[s]).mean(axis=0) for s in SIDES if found[s]])
         curves[name] = (np.nanmean(per_side, axis=0) if np.isfinite(per_side).all(axis=1).any()
                         else np.full(N_PHASE, np.nan))
     every = [c for s in SIDES for c in found[s]]
-    arm = [np.ptp(sample_cycles(series[f"arm_{s}"], every), axis=1) for s in SIDES]
+    arm = [np.ptp(phase_samples(series[f"arm_{s}"], every), axis=1) for s in SIDES]
     scalars = {
         "arm_swing": _finite_median(np.concatenate(arm)) / legs,
         "cadence": 120.0 / float(np.median([c.duration_s for c in every])),
-        "stride": _finite_median(np.ptp(sample_cycles(series["ankles_forward"], every), axis=1)) / legs,
-        "step_width": _finite_median(sample_cycles(series["ankles_lateral"], every)) / legs,
-        "trunk_lean": _finite_median(sample_cycles(series["trunk"], every)),
+        "stride": _finite_median(np.ptp(phase_samples(series["ankles_forward"], every), axis=1)) / legs,
+        "step_width": _finite_median(phase_samples(series["ankles_lateral"], every)) / legs,
+        "trunk_lean": _finite_median(phase_samples(series["trunk"], every)),
     }
     return KinematicSignature(curves, scalars, {s: len(found[s]) for s in SIDES})
 

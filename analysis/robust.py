@@ -199,11 +199,11 @@ def curve_cycles(motion: Motion, cycles: Sequence[CycleLike]) -> np.ndarray:
         side_cycles = [c for c in cycles if c.foot == side]
         if not side_cycles:
             continue
-        curves = [kinematics.sample_cycles(series[f"{key}_{side}"], side_cycles, CURVE_SAMPLES) for key in CURVE_SERIES.values()]
-        curves[-1] = curves[-1] / leg_m
-        stride = np.ptp(kinematics.sample_cycles(series["ankles_forward"], side_cycles), axis=1) / leg_m
-        width = np.nanmedian(kinematics.sample_cycles(series["ankles_lateral"], side_cycles), axis=1) / leg_m
-        trunk = np.nanmedian(kinematics.sample_cycles(series["trunk"], side_cycles), axis=1)
+        curves = [kinematics.phase_samples(series[f"{key}_{side}"], side_cycles, CURVE_SAMPLES)
+                  / (leg_m if key == "arm" else 1.0) for key in CURVE_SERIES.values()]
+        stride = np.ptp(kinematics.phase_samples(series["ankles_forward"], side_cycles), axis=1) / leg_m
+        width = np.nanmedian(kinematics.phase_samples(series["ankles_lateral"], side_cycles), axis=1) / leg_m
+        trunk = np.nanmedian(kinematics.phase_samples(series["trunk"], side_cycles), axis=1)
         rows.append(np.column_stack([*curves, stride, width, trunk]))
     features = np.vstack(rows) if rows else np.empty((0, len(CURVE_NAMES)))
     if not np.isfinite(features).all():
