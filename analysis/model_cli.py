@@ -155,8 +155,9 @@ def features_command(files: tuple[Path, ...], as_json: bool, as_csv: bool, kind:
 @click.option("--previous", type=click.Path(exists=True, file_okay=False, path_type=Path),
               help="Model to compare against in the card (default: the latest version in the NAME folder).")
 @click.option("--descriptor", type=click.Choice(MODEL_DESCRIPTOR_KINDS), default="paper", show_default=True,
-              help="Per-gait features: the paper's 24 numbers, the robust features (both feet), or the robust "
-                   "features weighted by their within-walk repeatability.")
+              help="Per-gait features: the paper's 24 numbers, the robust features (both feet), the robust "
+                   "features weighted by their within-walk repeatability, or robust-curves (the robust features "
+                   "plus hip, knee and arm curves, stride, step width and trunk lean; docs/identity.md).")
 @click.option("--model", "model_name", type=click.Choice(list(MODEL_CHOICES)), default="auto", show_default=True,
               help="auto: the best candidate under grouped CV (chosen by a nested CV); paper-mlp: the paper's MLP; "
                    "or one candidate.")
