@@ -193,6 +193,11 @@ def curve_cycles(motion: Motion, cycles: Sequence[CycleLike]) -> np.ndarray:
     and arm), from the low-passed positions; a DescriptorError when the skeleton lacks a joint they need."""
     smooth = lowpass(motion, cutoff_hz=min(kinematics.CUTOFF_HZ, 0.45 * motion.fps))
     series = kinematics.frame_series(smooth)
+    optional = {"wrist_forward_per_leg": ("arm_left", "arm_right"), "trunk_lean": ("trunk",)}
+    lacking = [group for group, keys in optional.items() if not all(np.isfinite(series[k]).sum() >= 2 for k in keys)]
+    if lacking:
+        raise DescriptorError(f"{motion.source or 'motion'}: no {', '.join(lacking)} (they need a wrist, hand or "
+                              "elbow and a neck, chest or head)")
     leg_m = kinematics.leg_length(smooth)
     rows = []
     for side in ("left", "right"):
@@ -205,9 +210,4 @@ def curve_cycles(motion: Motion, cycles: Sequence[CycleLike]) -> np.ndarray:
         width = np.nanmedian(kinematics.phase_samples(series["ankles_lateral"], side_cycles), axis=1) / leg_m
         trunk = np.nanmedian(kinematics.phase_samples(series["trunk"], side_cycles), axis=1)
         rows.append(np.column_stack([*curves, stride, width, trunk]))
-    features = np.vstack(rows) if rows else np.empty((0, len(CURVE_NAMES)))
-    if not np.isfinite(features).all():
-        lacking = sorted({CURVE_GROUPS[i] for i in np.flatnonzero(~np.isfinite(features).all(axis=0))})
-        raise DescriptorError(f"{motion.source or 'motion'}: no {', '.join(lacking)} (they need a wrist, hand or "
-                              "elbow and a neck, chest or head)")
-    return features
+    return np.vstack(rows) if rows else np.empty((0, len(CURVE_NAMES)))

@@ -130,6 +130,18 @@ def test_robust_curves_groups_weigh_as_one_feature_each(shared_data):
     assert descriptor_distances(X, "robust-curves")[0, 1] == pytest.approx(2 * np.sqrt(len(set(spec.groups))))
 
 
+def test_robust_curves_name_what_a_skeleton_without_a_trunk_top_lacks(shared_data):
+    from analysis.descriptor import DescriptorError
+
+    walk = load_segments(shared_data / WALKS[1])[0]
+    keep = [j for j, name in enumerate(walk.skeleton.names) if name not in ("Neck", "Head")]
+    headless = walk.copy(skeleton=walk.skeleton.subset(keep), positions=walk.positions[:, keep],
+                         tracking=None if walk.tracking is None else walk.tracking[:, keep])
+    describe(headless, "robust")                                    # the robust features do not need it
+    with pytest.raises(DescriptorError, match=r"no trunk_lean \(they need .*a neck, chest or head\)"):
+        describe(headless, "robust-curves")
+
+
 def test_robust_weighted_needs_labelled_walks(shared_data):
     result = CliRunner().invoke(gaitweb, ["features", str(shared_data / WALKS[1]), "--descriptor", "robust-weighted"])
     assert result.exit_code == 2 and "--weights-from" in result.output
