@@ -16,11 +16,9 @@ import click
 from .cycles import FEET, recording_cycles
 from .errors import GaitwebError, MotionFormatError
 from .formats import UNIT_SCALES
-from .formats.kinect import write_capture
 from .io import load, load_segments, save_bvh
 from .motion import Motion
-from .noise import kinect_capture
-from .walker import GENDERS, generate_walker
+from .names import GENDERS
 
 UNIT_CHOICES = ("auto", *UNIT_SCALES)
 UP_CHOICES = ("auto", "x", "y", "z", "-x", "-y", "-z")
@@ -145,6 +143,8 @@ def convert_command(source: str, target: str, asf: str | None, units: str, up: s
                                     "rotations: convert it to .csv, or retarget it onto a skeleton first", source)
         save_bvh(motion, target)
     else:
+        from .formats.kinect import write_capture  # pandas: only for this command
+
         write_capture(motion, target)
     click.echo(f"{target}: {motion.n_frames} frames at {motion.fps:.6g} Hz from {source}")
 
@@ -165,6 +165,10 @@ def convert_command(source: str, target: str, asf: str | None, units: str, up: s
 def walker_command(seed: int, output: str, duration: float, fps: float, gender: str | None,
                    kinect_path: str | None, camera: str, noise_seed: int | None) -> None:
     """Generate a procedural walker (BVH) and, with --kinect, what a Kinect v2 would have recorded of it."""
+    from .formats.kinect import write_capture
+    from .noise import kinect_capture
+    from .walker import generate_walker
+
     motion = generate_walker(seed, duration_s=duration, fps=fps, gender=gender)
     save_bvh(motion, output)
     params = motion.meta["walker"]

@@ -25,12 +25,10 @@ from collections import Counter
 from dataclasses import dataclass, field
 
 import numpy as np
-from scipy.ndimage import uniform_filter1d
-from scipy.signal import butter, find_peaks, sosfiltfilt
-from scipy.spatial.transform import Rotation
 
 from .errors import GaitwebError, MissingJointsError, NotEnoughDataError
 from .motion import NOT_TRACKED, Motion
+from .signal import butter2_lowpass_filtfilt, find_peaks, moving_average
 
 HEEL_STRIKE, TOE_OFF = "heel_strike", "toe_off"
 FEET = ("left", "right")
@@ -119,8 +117,7 @@ def _smooth(values: np.ndarray, fps: float, cutoff_hz: float) -> np.ndarray:
     nyquist = fps / 2
     if cutoff_hz >= 0.95 * nyquist or len(values) < 4:
         return values.copy()
-    sos = butter(2, cutoff_hz / nyquist, output="sos")
-    return sosfiltfilt(sos, values, axis=0, padlen=min(9, len(values) - 1))
+    return butter2_lowpass_filtfilt(values, cutoff_hz / nyquist, padlen=min(9, len(values) - 1))
 
 
 def _bridge(values: np.ndarray, valid: np.ndarray) -> np.ndarray:
@@ -251,7 +248,7 @@ def _directions(motion: Motion, velocity: np.ndarray, speed: np.ndarray, pelvis:
     for foot in FEET:
         along = np.einsum("fk,fk->f", feet[foot]["ankle"] - pelvis, facing)
         swing += np.gradient(_smooth(along, fps, EVENT_CUTOFF_HZ), 1.0 / fps) ** 3
-    sign = np.sign(uniform_filter1d(swing, max(3, int(round(2.0 * fps))), mode="nearest"))
+    sign = np.sign(moving_average(swing, max(3, int(round(2.0 * fps)))))
     facing *= np.where(sign == 0, 1.0, sign)[:, None]
     return np.where(moving[:, None], from_velocity, facing)
 
@@ -262,7 +259,7 @@ def _peaks(signal: np.ndarray, valid: np.ndarray, fps: float) -> np.ndarray:
         return np.empty(0)
     spread = np.percentile(signal[valid], 95) - np.percentile(signal[valid], 5)
     prominence = max(MIN_PROMINENCE_M, PROMINENCE_SHARE * spread)
-    index, _ = find_peaks(signal, prominence=prominence, distance=max(1, int(0.5 * MIN_CYCLE_S * fps)))
+    index = find_peaks(signal, prominence=prominence, distance=max(1, int(0.5 * MIN_CYCLE_S * fps)))
     index = index[(index > 0) & (index < len(signal) - 1)]
     index = index[valid[index - 1] & valid[index] & valid[index + 1]]
     before, at, after = signal[index - 1], signal[index], signal[index + 1]
@@ -412,6 +409,8 @@ def normalize_cycle(motion: Motion, cycle: GaitCycle, n_samples: int = 100) -> M
 
 def _slerp_frames(rotations: np.ndarray, lower: np.ndarray, weight: np.ndarray) -> np.ndarray:
     """Quaternions (S, J, 4) slerped between frames ``lower`` and ``lower + 1`` by ``weight`` (S,)."""
+    from scipy.spatial.transform import Rotation
+
     n, joints = len(lower), rotations.shape[1]
     r0 = Rotation.from_quat(rotations[lower].reshape(-1, 4))
     r1 = Rotation.from_quat(rotations[lower + 1].reshape(-1, 4))

@@ -15,13 +15,16 @@ from __future__ import annotations
 import hashlib
 from dataclasses import dataclass, field, replace
 from functools import cached_property
+from typing import TYPE_CHECKING
 
 import numpy as np
-from scipy.spatial.transform import Rotation, Slerp
 
 from .errors import GaitwebError
 from .quaternions import quat_to_matrix
 from .skeleton import Skeleton
+
+if TYPE_CHECKING:  # scipy is imported where rotations are composed: reading and FK need numpy only
+    from scipy.spatial.transform import Rotation
 
 TRACKED, INFERRED, NOT_TRACKED = 2, 1, 0
 
@@ -198,6 +201,7 @@ class Motion:
 
     def transformed(self, rotation: Rotation, translation: np.ndarray | None = None) -> Motion:
         """The motion with the world rotated by ``rotation`` then moved by ``translation``."""
+        from scipy.spatial.transform import Rotation
         translation = np.zeros(3) if translation is None else np.asarray(translation, dtype=np.float64)
         if self.positions is not None:
             shape = self.positions.shape
@@ -211,6 +215,7 @@ class Motion:
     def in_walker_frame(self) -> Motion:
         """The motion moved so that the floor point under the first-frame pelvis is the origin and the
         walking direction is +Z (floor height = lowest foot or joint over the clip)."""
+        from scipy.spatial.transform import Rotation
         direction = self.walking_direction()
         yaw = np.arctan2(direction[0], direction[2])
         rot = Rotation.from_euler("y", -yaw)
@@ -222,6 +227,7 @@ class Motion:
 
     def resampled(self, fps: float) -> Motion:
         """The motion at another frame rate: slerp for rotations, linear for positions."""
+        from scipy.spatial.transform import Rotation, Slerp
         if fps <= 0:
             raise GaitwebError(f"frame rate must be positive, got {fps}")
         n_new = int(np.floor(self.duration * fps + 1e-9)) + 1

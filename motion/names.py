@@ -163,3 +163,9 @@ def landmark_weights(landmarks: tuple[str, ...], mapping: dict[str, dict[str, fl
         for landmark, w in mapping[canonical].items():
             weights[row, index[landmark]] = w
     return names, weights / weights.sum(axis=1, keepdims=True)
+
+
+#: Presentations a walker (and an avatar) is drawn for, and how feminine each is on the 0–1 scale that
+#: shapes body proportions and gait.
+FEMININITY = {"female": 1.0, "male": 0.0, "neutral": 0.5}
+GENDERS = tuple(FEMININITY)

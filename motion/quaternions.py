@@ -79,3 +79,27 @@ def average_quaternions(q: np.ndarray, weights: np.ndarray) -> np.ndarray:
     sign = np.where(np.sum(q * reference, axis=-1, keepdims=True) < 0, -1.0, 1.0)
     total = np.einsum("n,n...->...", w, q * sign)
     return normalize_quaternions(total)
+
+
+def quat_from_euler(order: str, angles: np.ndarray, *, degrees: bool = False) -> np.ndarray:
+    """Quaternions (N, 4) of Euler angles (N, len(order)) about the axes ``order`` names: upper case
+    intrinsic, lower case extrinsic, as ``Rotation.from_euler(order, angles).as_quat()`` gives them (the same
+    product of the elementary quaternions, so the same sign). numpy only: the BVH reader's path stays free of
+    scipy's import cost."""
+    if not 1 <= len(order) <= 3 or not (order.isupper() or order.islower()) or set(order.lower()) - set("xyz"):
+        raise ValueError(f"expected 1 to 3 axes from 'xyz' (all upper or all lower case), got {order!r}")
+    if any(first == second for first, second in zip(order, order[1:], strict=False)):
+        raise ValueError(f"expected consecutive axes to be different, got {order!r}")
+    angles = np.asarray(angles, dtype=float).reshape(-1, len(order))
+    if degrees:
+        angles = np.deg2rad(angles)
+    result = None
+    for column, axis in enumerate(order.lower()):
+        elementary = np.zeros((len(angles), 4))
+        elementary[:, "xyz".index(axis)] = np.sin(angles[:, column] / 2)
+        elementary[:, 3] = np.cos(angles[:, column] / 2)
+        if result is None:
+            result = elementary
+        else:
+            result = quat_multiply(result, elementary) if order.isupper() else quat_multiply(elementary, result)
+    return result

@@ -32,12 +32,8 @@ from scipy.spatial.transform import Rotation
 
 from .errors import GaitwebError
 from .motion import Motion
+from .names import FEMININITY, GENDERS
 from .skeleton import Skeleton
-
-#: Presentations a walker (and an avatar) is drawn for, and how feminine each is on the 0–1 scale that
-#: shapes body proportions and gait.
-FEMININITY = {"female": 1.0, "male": 0.0, "neutral": 0.5}
-GENDERS = tuple(FEMININITY)
 
 
 def femininity(gender: str, what: str = "walker gender") -> float:

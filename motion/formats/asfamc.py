@@ -18,14 +18,17 @@ from __future__ import annotations
 import re
 from dataclasses import dataclass, field
 from os import PathLike
+from typing import TYPE_CHECKING
 
 import numpy as np
-from scipy.spatial.transform import Rotation
 
 from ..errors import GaitwebError, MotionFormatError
 from ..motion import Motion
 from ..skeleton import Skeleton
 from . import INCH, UNIT_SCALES, normalize_newlines, read_text
+
+if TYPE_CHECKING:  # scipy is imported by the parsers themselves: importing this module stays cheap
+    from scipy.spatial.transform import Rotation
 
 #: CMU captures at 120 Hz; AMC files do not store their rate.
 DEFAULT_AMC_FPS = 120.0
@@ -74,6 +77,8 @@ def read_asf(path: str | PathLike) -> AsfSkeleton:
 
 def parse_asf(text: str, path: str | PathLike | None = None) -> AsfSkeleton:
     """Parse ASF text; ``path`` is used in messages."""
+    from scipy.spatial.transform import Rotation
+
     lines = normalize_newlines(text).split("\n")
     sections = _sections(lines, path)
     for required in ("root", "bonedata", "hierarchy"):
@@ -172,6 +177,8 @@ def _sections(lines: list[str], path) -> dict[str, list[tuple[int, list[str]]]]:
 
 
 def _parse_bones(entries: list[tuple[int, list[str]]], path, angle_scale: float, metres: float) -> dict[str, AsfBone]:
+    from scipy.spatial.transform import Rotation
+
     bones: dict[str, AsfBone] = {}
     current: dict | None = None
     for n, tokens in entries:
@@ -246,6 +253,7 @@ def read_amc(path: str | PathLike, asf: str | PathLike | AsfSkeleton, *, fps: fl
 def parse_amc(text: str, skeleton: AsfSkeleton, path: str | PathLike | None = None,
               fps: float | None = None) -> Motion:
     """Parse AMC text against its skeleton; every frame must list every bone that has dofs once."""
+    from scipy.spatial.transform import Rotation
     if not isinstance(skeleton, AsfSkeleton):
         raise GaitwebError("read_amc needs the skeleton from read_asf (it keeps the bones' axes and dofs)")
     text = normalize_newlines(text)

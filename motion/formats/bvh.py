@@ -34,11 +34,11 @@ from dataclasses import dataclass, field
 from os import PathLike
 
 import numpy as np
-from scipy.spatial.transform import Rotation
 
 from ..atomic import atomic_path
 from ..errors import GaitwebError, MotionFormatError
 from ..motion import Motion
+from ..quaternions import quat_from_euler
 from ..skeleton import Skeleton
 from . import UNIT_SCALES, normalize_newlines, read_text, unit_scale
 
@@ -156,6 +156,8 @@ def change_up_axis(motion: Motion, up: str) -> Motion:
     """The same motion with the axis ``up`` turned to +Y: one rotation R of the whole scene, applied as a
     change of basis (offsets and translations R·v, every joint's rotation R·q·R⁻¹), so the rest pose stands
     up too and world positions are R times the old ones."""
+    from scipy.spatial.transform import Rotation
+
     fix, _ = Rotation.align_vectors([[0.0, 1.0, 0.0]], [UP_AXES[up]])
     if up == "-y":  # align_vectors picks any axis for opposite vectors: turn about X
         fix = Rotation.from_euler("x", np.pi)
@@ -419,7 +421,7 @@ def _channels_to_arrays(joints: list[_Joint], values: np.ndarray, path) -> tuple
     for order, (members, cols) in by_order.items():
         angles = values[:, np.array(cols)]  # (F, members, len(order))
         try:
-            quats = Rotation.from_euler(order, angles.reshape(-1, len(order)), degrees=True).as_quat()
+            quats = quat_from_euler(order, angles.reshape(-1, len(order)), degrees=True)
         except ValueError as err:
             raise MotionFormatError(f"rotation order {order!r}: {err}", path, joints[members[0]].line) from err
         rotations[:, members] = quats.reshape(n_frames, len(members), 4)
@@ -540,6 +542,8 @@ def _bridge(motion: Motion, start: int, stop: int) -> Motion:
     before, after = start - 1, stop
     w = (np.arange(start, stop) - before) / (after - before)  # (k,)
     rot = motion.rotations.copy()
+    from scipy.spatial.transform import Rotation
+
     r0 = Rotation.from_quat(rot[before])
     delta = (r0.inv() * Rotation.from_quat(rot[after])).as_rotvec()  # (J, 3)
     steps = Rotation.from_rotvec((w[:, None, None] * delta[None]).reshape(-1, 3))
@@ -575,6 +579,7 @@ def format_bvh(motion: Motion) -> str:
 
     Joints are written depth-first (BVH nesting), which may reorder a skeleton stored breadth-first.
     """
+    from scipy.spatial.transform import Rotation
     if not motion.is_rotational:
         raise GaitwebError("a position-only motion has no joint rotations and cannot be written as BVH")
     sk = motion.skeleton
