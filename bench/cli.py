@@ -2,7 +2,8 @@
 
 Each command runs as a fresh process N times; the median wall and CPU seconds are printed beside the
 baseline of ``python -c pass`` (the interpreter's own start-up) in the same run, with the ratio and the
-figure the command must stay under (1 s on a 2-core machine). A loaded machine slows every row alike.
+figure the command must stay under (1 s on a 2-core machine); ``import numpy`` is the floor of any command
+that reads a motion. A loaded machine slows every row alike: compare CPU seconds there.
 """
 
 from __future__ import annotations
@@ -44,6 +45,7 @@ def main() -> None:
         subprocess.run([*gaitweb, "motion", "walker", "--seed", "3", "--duration", "6", "-o", str(walk)],
                        check=True, capture_output=True, cwd=ROOT)
         rows = [("python -c pass (baseline)", [sys.executable, "-c", "pass"]),
+                ("python -c 'import numpy' (floor)", [sys.executable, "-c", "import numpy"]),
                 ("gaitweb --help", [*gaitweb, "--help"]),
                 ("gaitweb motion info walk.bvh", [*gaitweb, "motion", "info", str(walk)]),
                 ("gaitweb study --help", [*gaitweb, "study", "--help"])]
