@@ -20,6 +20,7 @@ import warnings
 
 import numpy as np
 from scipy.ndimage import gaussian_filter1d, median_filter, uniform_filter1d
+from scipy.signal import find_peaks
 from scipy.spatial.transform import Rotation
 
 from .cycles import find_cycles
@@ -43,6 +44,10 @@ TURN_RATE_DEG_S = 45.0       # heading rate above which the walker is turning
 VIEW_SIDE_DEG, VIEW_FRONT_DEG = 65.0, 25.0   # angle walk ↔ camera axis above: side, below: front
 LEG_SWAP_COST = 0.03        # metres of acceleration an exchanged-legs frame must save
 _LEG_PARTS = ("hip", "knee", "ankle", "heel", "foot_index")
+SPIKE_WINDOW_S = 0.17        # median window of the one-frame spike removal of the image landmarks
+SPIKE_MADS = 3.0             # … a landmark this many median absolute deviations off its running median is a spike
+MIN_HALF_STRIDE_S = 0.25     # least time between two crossings of the legs (half of a brisk stride)
+CROSSING_PROMINENCE = 0.3    # a crossing: the feet's fore-aft separation dips by this share of its typical size
 SCALE_SMOOTH_S = 0.5         # σ of the smoothing of the image → metres scale
 MAX_FOOT_SPEED = 3.0         # m/s relative to the pelvis; faster is a label glitch (clipped)
 STANCE_SMOOTH_S = 0.04       # σ of the smoothing of the feet's velocities relative to the pelvis
@@ -260,18 +265,31 @@ def stance_travel(hip_centred: Motion, up: np.ndarray, image_speed: np.ndarray |
     along = np.einsum("fsk,fk->fs", velocity, facing)
     # a foot glides back slowly for ~60 % of a stride and swings forwards fast for the rest: the skew of its
     # velocity along the true forwards is positive (clipped, so that a label glitch's spike cannot decide)
-    window = max(3, int(round(2.0 * fps)))
     clipped = np.clip(along, -MAX_FOOT_SPEED, MAX_FOOT_SPEED) ** 3
-    skew = uniform_filter1d(clipped.sum(axis=1), window, mode="nearest")
-    evidence = skew / np.maximum(uniform_filter1d(np.abs(clipped).sum(axis=1), window, mode="nearest"), 1e-9)
+    evidence = clipped.sum(axis=1) / np.maximum(np.abs(clipped).sum(axis=1).mean(), 1e-9)
     if image_speed is not None:  # body heights per second across the view; ~0.6 for a walk seen side on
         evidence = evidence + np.clip(np.nan_to_num(image_speed) * facing[:, 0] / 0.3, -1.0, 1.0)
-    along *= np.where(evidence < 0, -1.0, 1.0)[:, None]
+    along *= _facing_signs(facing, evidence)[:, None]
     stance = np.argmin(along, axis=1)
     ground = median_filter(-velocity[np.arange(len(velocity)), stance], size=(max(1, int(0.15 * fps)) | 1, 1),
                            mode="nearest")
     travel = np.cumsum(ground, axis=0) / fps
     return travel - travel[0]
+
+
+def _facing_signs(facing: np.ndarray, evidence: np.ndarray) -> np.ndarray:
+    """(F,) ±1: whether the body's facing points forwards, decided once per stretch of the same facing.
+
+    The facing turns over only where the walker turns round or the model renames the legs: the stretches
+    between (where the facing's heading has turned by more than 90° from the start, in steps of 180°) get
+    one sign each, from the sum of the frames' ``evidence`` (positive: the facing points forwards) over the
+    stretch. Deciding per frame lets a few frames of bad evidence send the walker backwards."""
+    heading = np.unwrap(np.arctan2(facing[:, 0], facing[:, 2]))
+    stretch = np.rint((heading - heading[0]) / np.pi).astype(int)
+    starts = np.flatnonzero(np.diff(stretch, prepend=stretch[0] - 1))
+    totals = np.add.reduceat(np.nan_to_num(evidence), starts)
+    signs = np.where(totals < 0, -1.0, 1.0)
+    return np.repeat(signs, np.diff(np.append(starts, len(facing))))
 
 
 def _fill_nan_rows(values: np.ndarray) -> np.ndarray:
@@ -340,6 +358,58 @@ def _swap_leg_xy(world: np.ndarray, rows: np.ndarray, landmarks: tuple[str, ...]
     return out
 
 
+def remove_spikes(values: np.ndarray, fps: float) -> np.ndarray:
+    """(F, ...) ``values`` with one- or two-frame spikes replaced by their running median (a Hampel filter
+    along time: a sample more than ``SPIKE_MADS`` scaled median absolute deviations off the median of the
+    ``SPIKE_WINDOW_S`` around it). The pose model's landmarks jump for single frames where a limb is hidden;
+    a low-pass filter would smear such a jump over the neighbouring frames instead of removing it."""
+    size = max(3, int(round(SPIKE_WINDOW_S * fps)) | 1)
+    shape = (size,) + (1,) * (values.ndim - 1)
+    filled = _fill_nan_rows(values.reshape(len(values), -1)).reshape(values.shape)
+    running = median_filter(filled, size=shape, mode="nearest")
+    deviation = np.abs(filled - running)
+    scale = 1.4826 * median_filter(deviation, size=shape, mode="nearest")
+    floor = 1e-3 * np.nanmax(np.abs(filled)) if np.isfinite(filled).any() else 0.0
+    spikes = deviation > SPIKE_MADS * np.maximum(scale, floor)
+    return np.where(spikes & np.isfinite(values), running, values)
+
+
+def leg_crossing_swaps(world: np.ndarray, landmarks: tuple[str, ...], fps: float) -> np.ndarray:
+    """(F,) frames whose legs' image-plane coordinates (x, y) belong to the other leg, from the legs'
+    crossings.
+
+    The feet's fore-aft separation (left minus right, image plane, along its principal direction) changes
+    sign at every crossing of the legs, twice a stride. Where the model "bounces" the legs apart instead of
+    letting them pass, the separation touches zero and keeps its sign, and the labels stay exchanged until
+    the next crossing. So: find the crossings (the minima of the separation's size, at least
+    ``MIN_HALF_STRIDE_S`` apart), and between two of them the separation's sign must be the opposite of
+    the previous half stride's; a half stride that keeps the sign is exchanged. Which leg comes first is
+    chosen to exchange the least (the left/right naming itself is settled later, from the facing)."""
+    left = [landmarks.index(f"left_{p}") for p in _LEG_PARTS[1:]]
+    right = [landmarks.index(f"right_{p}") for p in _LEG_PARTS[1:]]
+    n = len(world)
+    separation = _fill_nan_rows(np.nanmean(world[:, left, :2] - world[:, right, :2], axis=1))
+    if n < 3 or not np.isfinite(separation).all():
+        return np.zeros(n, bool)
+    centred = separation - np.median(separation, axis=0)
+    axis = np.linalg.svd(centred, full_matrices=False)[2][0]
+    fore_aft = gaussian_filter1d(separation @ axis, sigma=1.0, mode="nearest")
+    size = np.abs(fore_aft)
+    typical = np.percentile(size, 90)
+    crossings, _ = find_peaks(-size, prominence=CROSSING_PROMINENCE * typical,
+                              distance=max(1, int(round(MIN_HALF_STRIDE_S * fps))))
+    bounds = np.concatenate([[0], crossings, [n]])
+    sign = np.array([np.sign(np.sum(fore_aft[a:b])) for a, b in zip(bounds[:-1], bounds[1:], strict=True)])
+    weight = np.array([np.sum(size[a:b]) for a, b in zip(bounds[:-1], bounds[1:], strict=True)])
+    expected = np.where(np.arange(len(sign)) % 2 == 0, 1.0, -1.0)
+    if np.sum(weight * (sign != expected)) > np.sum(weight * (sign != -expected)):
+        expected = -expected
+    flips = np.zeros(n, bool)
+    for (a, b), wrong in zip(zip(bounds[:-1], bounds[1:], strict=True), sign != expected, strict=True):
+        flips[a:b] = wrong
+    return flips
+
+
 def image_plane_world(track, stretch: tuple[int, int]) -> np.ndarray:
     """The stretch's world landmarks with x, y taken from the image (weak perspective): the 2-D landmarks
     are what the model sees best, its depth what it guesses. Image offsets from the mid-hip are scaled to
@@ -362,9 +432,10 @@ def _stretch_motion(track, shift: np.ndarray, stretch: tuple[int, int], scale: f
     """One stretch as a Motion in the walker frame (uniform rate, metric, travel rebuilt)."""
     a, b = stretch
     times = track.times[a:b]
-    world = image_plane_world(track, stretch)
-    flips = leg_label_flips(world, track.landmarks)
-    world = _swap_leg_xy(world, flips, track.landmarks) * scale
+    rate = 1.0 / max(float(np.median(np.diff(times))), 1e-3) if len(times) > 1 else 30.0
+    world = remove_spikes(image_plane_world(track, stretch), rate)
+    world = _swap_leg_xy(world, leg_label_flips(world, track.landmarks), track.landmarks)
+    world = _swap_leg_xy(world, leg_crossing_swaps(world, track.landmarks, rate), track.landmarks) * scale
     visibility = track.image[a:b, :, 2]
     camera_up = world @ np.diag([1.0, -1.0, -1.0])          # x right, y up, z towards the camera
     joints = np.einsum("jl,flk->fjk", _WEIGHTS, camera_up)
