@@ -20,7 +20,7 @@ import warnings
 
 import numpy as np
 from scipy.ndimage import gaussian_filter1d, median_filter, uniform_filter1d
-from scipy.signal import find_peaks
+from scipy.signal import butter, find_peaks, sosfiltfilt
 from scipy.spatial.transform import Rotation
 
 from .cycles import find_cycles
@@ -47,6 +47,7 @@ _LEG_PARTS = ("hip", "knee", "ankle", "heel", "foot_index")
 SPIKE_WINDOW_S = 0.17        # median window of the one-frame spike removal of the image landmarks
 SPIKE_MADS = 3.0             # … a landmark this many median absolute deviations off its running median is a spike
 MIN_HALF_STRIDE_S = 0.25     # least time between two crossings of the legs (half of a brisk stride)
+LANDMARK_CUTOFF_HZ = 6.0     # zero-phase low-pass of the landmarks once the legs are labelled (gait's band)
 CROSSING_PROMINENCE = 0.3    # a crossing: the feet's fore-aft separation dips by this share of its typical size
 SCALE_SMOOTH_S = 0.5         # σ of the smoothing of the image → metres scale
 MAX_FOOT_SPEED = 3.0         # m/s relative to the pelvis; faster is a label glitch (clipped)
@@ -269,7 +270,7 @@ def stance_travel(hip_centred: Motion, up: np.ndarray, image_speed: np.ndarray |
     evidence = clipped.sum(axis=1) / np.maximum(np.abs(clipped).sum(axis=1).mean(), 1e-9)
     if image_speed is not None:  # body heights per second across the view; ~0.6 for a walk seen side on
         evidence = evidence + np.clip(np.nan_to_num(image_speed) * facing[:, 0] / 0.3, -1.0, 1.0)
-    along *= _facing_signs(facing, evidence)[:, None]
+    along *= _facing_signs(facing, evidence, max(3, int(round(2.0 * fps))))[:, None]
     stance = np.argmin(along, axis=1)
     ground = median_filter(-velocity[np.arange(len(velocity)), stance], size=(max(1, int(0.15 * fps)) | 1, 1),
                            mode="nearest")
@@ -277,19 +278,20 @@ def stance_travel(hip_centred: Motion, up: np.ndarray, image_speed: np.ndarray |
     return travel - travel[0]
 
 
-def _facing_signs(facing: np.ndarray, evidence: np.ndarray) -> np.ndarray:
-    """(F,) ±1: whether the body's facing points forwards, decided once per stretch of the same facing.
+def _facing_signs(facing: np.ndarray, evidence: np.ndarray, window: int) -> np.ndarray:
+    """(F,) ±1: whether the body's facing points forwards, from the frames' ``evidence`` (positive: it
+    does) averaged over ``window`` frames.
 
-    The facing turns over only where the walker turns round or the model renames the legs: the stretches
-    between (where the facing's heading has turned by more than 90° from the start, in steps of 180°) get
-    one sign each, from the sum of the frames' ``evidence`` (positive: the facing points forwards) over the
-    stretch. Deciding per frame lets a few frames of bad evidence send the walker backwards."""
+    The average is taken in one orientation: where the facing's heading has turned over (by more than 90°
+    from the start, in steps of 180°: the model renamed the legs, or the walker turned with them) the
+    evidence is counted with its sign reversed, so that a window across the flip does not cancel itself.
+    A sign per frame from the frame's own evidence would let a few frames of bad evidence (the background
+    of a panning camera) send the walker backwards; a walker who turns round while the model keeps
+    calling the near side "left" changes the sign of the averaged evidence, so both passes go forwards."""
     heading = np.unwrap(np.arctan2(facing[:, 0], facing[:, 2]))
-    stretch = np.rint((heading - heading[0]) / np.pi).astype(int)
-    starts = np.flatnonzero(np.diff(stretch, prepend=stretch[0] - 1))
-    totals = np.add.reduceat(np.nan_to_num(evidence), starts)
-    signs = np.where(totals < 0, -1.0, 1.0)
-    return np.repeat(signs, np.diff(np.append(starts, len(facing))))
+    parity = np.where(np.rint((heading - heading[0]) / np.pi).astype(int) % 2 == 0, 1.0, -1.0)
+    averaged = parity * uniform_filter1d(np.nan_to_num(evidence) * parity, window, mode="nearest")
+    return np.where(averaged < 0, -1.0, 1.0)
 
 
 def _fill_nan_rows(values: np.ndarray) -> np.ndarray:
@@ -374,6 +376,20 @@ def remove_spikes(values: np.ndarray, fps: float) -> np.ndarray:
     return np.where(spikes & np.isfinite(values), running, values)
 
 
+def low_pass(values: np.ndarray, fps: float, cutoff_hz: float = LANDMARK_CUTOFF_HZ) -> np.ndarray:
+    """(F, ...) ``values`` through a zero-phase 4th-order Butterworth low-pass along time (NaN rows bridged
+    for the filter and put back); walking's joint paths lie below about 6 Hz, the pose model's jitter above.
+    A stretch too short for the filter's padding is returned as it is."""
+    flat = values.reshape(len(values), -1)
+    if cutoff_hz >= 0.45 * fps or len(values) <= 27:
+        return values
+    missing = ~np.isfinite(flat).all(axis=1)
+    sos = butter(4, cutoff_hz / (fps / 2), output="sos")
+    smooth = sosfiltfilt(sos, _fill_nan_rows(flat), axis=0)
+    smooth[missing] = np.nan
+    return smooth.reshape(values.shape)
+
+
 def leg_crossing_swaps(world: np.ndarray, landmarks: tuple[str, ...], fps: float) -> np.ndarray:
     """(F,) frames whose legs' image-plane coordinates (x, y) belong to the other leg, from the legs'
     crossings.
@@ -435,7 +451,8 @@ def _stretch_motion(track, shift: np.ndarray, stretch: tuple[int, int], scale: f
     rate = 1.0 / max(float(np.median(np.diff(times))), 1e-3) if len(times) > 1 else 30.0
     world = remove_spikes(image_plane_world(track, stretch), rate)
     world = _swap_leg_xy(world, leg_label_flips(world, track.landmarks), track.landmarks)
-    world = _swap_leg_xy(world, leg_crossing_swaps(world, track.landmarks, rate), track.landmarks) * scale
+    world = _swap_leg_xy(world, leg_crossing_swaps(world, track.landmarks, rate), track.landmarks)
+    world = low_pass(world, rate) * scale
     visibility = track.image[a:b, :, 2]
     camera_up = world @ np.diag([1.0, -1.0, -1.0])          # x right, y up, z towards the camera
     joints = np.einsum("jl,flk->fjk", _WEIGHTS, camera_up)
