@@ -20,7 +20,7 @@ import warnings
 
 import numpy as np
 from scipy.ndimage import gaussian_filter1d, median_filter, uniform_filter1d
-from scipy.signal import butter, find_peaks, sosfiltfilt
+from scipy.signal import butter, sosfiltfilt
 from scipy.spatial.transform import Rotation
 
 from .cycles import find_cycles
@@ -46,9 +46,11 @@ LEG_SWAP_COST = 0.03        # metres of acceleration an exchanged-legs frame mus
 _LEG_PARTS = ("hip", "knee", "ankle", "heel", "foot_index")
 SPIKE_WINDOW_S = 0.17        # median window of the one-frame spike removal of the image landmarks
 SPIKE_MADS = 3.0             # … a landmark this many median absolute deviations off its running median is a spike
-MIN_HALF_STRIDE_S = 0.25     # least time between two crossings of the legs (half of a brisk stride)
+SPIKE_LEAST_M = 0.02         # … and this far (smaller jumps are the model's jitter, left to the low-pass)
+STRIDE_S = (0.6, 1.6)        # stride durations of walking, searched for the legs' rhythm
+RHYTHM_WINDOW_STRIDES = 0.8  # σ (strides) of the averaging that gives the legs' rhythm
 LANDMARK_CUTOFF_HZ = 6.0     # zero-phase low-pass of the landmarks once the legs are labelled (gait's band)
-CROSSING_PROMINENCE = 0.3    # a crossing: the feet's fore-aft separation dips by this share of its typical size
+CROSSING_SHARE = 0.25        # the rhythm is clear of a crossing above this share of its typical size
 SCALE_SMOOTH_S = 0.5         # σ of the smoothing of the image → metres scale
 MAX_FOOT_SPEED = 3.0         # m/s relative to the pelvis; faster is a label glitch (clipped)
 STANCE_SMOOTH_S = 0.04       # σ of the smoothing of the feet's velocities relative to the pelvis
@@ -360,19 +362,19 @@ def _swap_leg_xy(world: np.ndarray, rows: np.ndarray, landmarks: tuple[str, ...]
     return out
 
 
-def remove_spikes(values: np.ndarray, fps: float) -> np.ndarray:
+def remove_spikes(values: np.ndarray, fps: float, least: float = SPIKE_LEAST_M) -> np.ndarray:
     """(F, ...) ``values`` with one- or two-frame spikes replaced by their running median (a Hampel filter
-    along time: a sample more than ``SPIKE_MADS`` scaled median absolute deviations off the median of the
-    ``SPIKE_WINDOW_S`` around it). The pose model's landmarks jump for single frames where a limb is hidden;
-    a low-pass filter would smear such a jump over the neighbouring frames instead of removing it."""
+    along time: a sample more than ``SPIKE_MADS`` scaled median absolute deviations, and more than
+    ``least``, off the median of the ``SPIKE_WINDOW_S`` around it). The pose model's landmarks jump for
+    single frames where a limb is hidden; a low-pass filter would smear such a jump over the neighbouring
+    frames instead of removing it."""
     size = max(3, int(round(SPIKE_WINDOW_S * fps)) | 1)
     shape = (size,) + (1,) * (values.ndim - 1)
     filled = _fill_nan_rows(values.reshape(len(values), -1)).reshape(values.shape)
     running = median_filter(filled, size=shape, mode="nearest")
     deviation = np.abs(filled - running)
     scale = 1.4826 * median_filter(deviation, size=shape, mode="nearest")
-    floor = 1e-3 * np.nanmax(np.abs(filled)) if np.isfinite(filled).any() else 0.0
-    spikes = deviation > SPIKE_MADS * np.maximum(scale, floor)
+    spikes = deviation > np.maximum(SPIKE_MADS * scale, least)
     return np.where(spikes & np.isfinite(values), running, values)
 
 
@@ -390,40 +392,56 @@ def low_pass(values: np.ndarray, fps: float, cutoff_hz: float = LANDMARK_CUTOFF_
     return smooth.reshape(values.shape)
 
 
-def leg_crossing_swaps(world: np.ndarray, landmarks: tuple[str, ...], fps: float) -> np.ndarray:
-    """(F,) frames whose legs' image-plane coordinates (x, y) belong to the other leg, from the legs'
-    crossings.
-
-    The feet's fore-aft separation (left minus right, image plane, along its principal direction) changes
-    sign at every crossing of the legs, twice a stride. Where the model "bounces" the legs apart instead of
-    letting them pass, the separation touches zero and keeps its sign, and the labels stay exchanged until
-    the next crossing. So: find the crossings (the minima of the separation's size, at least
-    ``MIN_HALF_STRIDE_S`` apart), and between two of them the separation's sign must be the opposite of
-    the previous half stride's; a half stride that keeps the sign is exchanged. Which leg comes first is
-    chosen to exchange the least (the left/right naming itself is settled later, from the facing)."""
+def _fore_aft_separation(world: np.ndarray, landmarks: tuple[str, ...]) -> np.ndarray:
+    """(F,) the feet's fore-aft separation, left minus right (knee, ankle, heel, toe averaged; image plane,
+    along the separation's principal direction): it changes sign at every crossing of the legs."""
     left = [landmarks.index(f"left_{p}") for p in _LEG_PARTS[1:]]
     right = [landmarks.index(f"right_{p}") for p in _LEG_PARTS[1:]]
-    n = len(world)
     separation = _fill_nan_rows(np.nanmean(world[:, left, :2] - world[:, right, :2], axis=1))
-    if n < 3 or not np.isfinite(separation).all():
-        return np.zeros(n, bool)
-    centred = separation - np.median(separation, axis=0)
-    axis = np.linalg.svd(centred, full_matrices=False)[2][0]
-    fore_aft = gaussian_filter1d(separation @ axis, sigma=1.0, mode="nearest")
-    size = np.abs(fore_aft)
-    typical = np.percentile(size, 90)
-    crossings, _ = find_peaks(-size, prominence=CROSSING_PROMINENCE * typical,
-                              distance=max(1, int(round(MIN_HALF_STRIDE_S * fps))))
-    bounds = np.concatenate([[0], crossings, [n]])
-    sign = np.array([np.sign(np.sum(fore_aft[a:b])) for a, b in zip(bounds[:-1], bounds[1:], strict=True)])
-    weight = np.array([np.sum(size[a:b]) for a, b in zip(bounds[:-1], bounds[1:], strict=True)])
-    expected = np.where(np.arange(len(sign)) % 2 == 0, 1.0, -1.0)
-    if np.sum(weight * (sign != expected)) > np.sum(weight * (sign != -expected)):
-        expected = -expected
+    axis = np.linalg.svd(separation - np.median(separation, axis=0), full_matrices=False)[2][0]
+    return separation @ axis
+
+
+def stride_frequency(fore_aft: np.ndarray, fps: float) -> float:
+    """Strides per second: half the strongest frequency of the separation's size |s| (it peaks twice a
+    stride whichever leg is ahead, so label swaps do not disturb it), searched over walking's cadences
+    (``STRIDE_S``: strides of 0.6–1.6 s)."""
+    size = np.abs(fore_aft) - np.abs(fore_aft).mean()
+    n = 4 * len(size)   # zero-padded: finer frequency steps
+    power = np.abs(np.fft.rfft(size * np.hanning(len(size)), n)) ** 2
+    frequency = np.fft.rfftfreq(n, 1.0 / fps)
+    band = (frequency >= 2 / STRIDE_S[1]) & (frequency <= 2 / STRIDE_S[0])
+    return float(frequency[band][np.argmax(power[band])] / 2) if band.any() else 1.0
+
+
+def leg_phase_swaps(world: np.ndarray, landmarks: tuple[str, ...], fps: float) -> np.ndarray:
+    """(F,) frames whose legs' image-plane coordinates (x, y) belong to the other leg, from the stride's
+    rhythm.
+
+    The feet's fore-aft separation swings like a sinusoid at the stride frequency (positive while the left
+    foot is ahead). Where the model "bounces" the legs apart at a crossing instead of letting them pass,
+    or swaps them for a few frames, the separation has the wrong sign. Its rhythm, demodulated at the
+    stride frequency and averaged over about a stride (a complex low-pass: slowly varying amplitude and
+    phase follow a changing cadence), is hardly moved by those stretches; a frame whose separation
+    disagrees in sign with that rhythm, where the rhythm is clear of the crossing, has its legs exchanged.
+    Two passes: the second rhythm is measured on the legs as the first one relabelled them."""
+    n = len(world)
+    fore_aft = _fore_aft_separation(world, landmarks)
     flips = np.zeros(n, bool)
-    for (a, b), wrong in zip(zip(bounds[:-1], bounds[1:], strict=True), sign != expected, strict=True):
-        flips[a:b] = wrong
-    return flips
+    if n < 3 or not np.isfinite(fore_aft).all():
+        return flips
+    frequency = stride_frequency(fore_aft, fps)
+    carrier = np.exp(2j * np.pi * frequency * np.arange(n) / fps)
+    sigma = max(1.0, RHYTHM_WINDOW_STRIDES * fps / frequency)
+    for _ in range(2):
+        observed = np.where(flips, -fore_aft, fore_aft)
+        baseband = observed / carrier
+        smooth = gaussian_filter1d(baseband.real, sigma, mode="nearest") + 1j * gaussian_filter1d(
+            baseband.imag, sigma, mode="nearest")
+        rhythm = 2 * np.real(smooth * carrier)
+        clear = np.abs(rhythm) > CROSSING_SHARE * np.percentile(np.abs(rhythm), 90)
+        flips = np.where(clear, np.sign(fore_aft) != np.sign(rhythm), flips)
+    return median_filter(flips, size=3, mode="nearest")
 
 
 def image_plane_world(track, stretch: tuple[int, int]) -> np.ndarray:
@@ -451,7 +469,7 @@ def _stretch_motion(track, shift: np.ndarray, stretch: tuple[int, int], scale: f
     rate = 1.0 / max(float(np.median(np.diff(times))), 1e-3) if len(times) > 1 else 30.0
     world = remove_spikes(image_plane_world(track, stretch), rate)
     world = _swap_leg_xy(world, leg_label_flips(world, track.landmarks), track.landmarks)
-    world = _swap_leg_xy(world, leg_crossing_swaps(world, track.landmarks, rate), track.landmarks)
+    world = _swap_leg_xy(world, leg_phase_swaps(world, track.landmarks, rate), track.landmarks)
     world = low_pass(world, rate) * scale
     visibility = track.image[a:b, :, 2]
     camera_up = world @ np.diag([1.0, -1.0, -1.0])          # x right, y up, z towards the camera

@@ -14,7 +14,17 @@ import pytest
 from motion.cycles import find_cycles
 from motion.formats.video import capture_document, iter_frames, phase_shifts, probe_video, write_capture_json
 from motion.io import detect_format, load, load_segments
-from motion.monocular import _NAMES, _skeleton, find_turns, leg_label_flips, stance_travel
+from motion.monocular import (
+    _NAMES,
+    _fore_aft_separation,
+    _skeleton,
+    find_turns,
+    leg_label_flips,
+    leg_phase_swaps,
+    remove_spikes,
+    stance_travel,
+    stride_frequency,
+)
 from motion.motion import Motion
 from motion.names import MEDIAPIPE_POSE_LANDMARKS
 from motion.walker import generate_walker
@@ -49,24 +59,69 @@ def test_stance_foot_rebuilds_the_travel_of_a_hip_centred_walker():
     assert travel[-1, 2] > 0  # forwards, the way the walker faces
 
 
-def test_swapped_legs_are_found_from_the_legs_paths():
-    t = np.arange(120) / 30.0
-    world = np.zeros((len(t), len(MEDIAPIPE_POSE_LANDMARKS), 3))
-    swing = 0.3 * np.sin(2 * np.pi * t)  # the legs pass each other twice a second
-    for part in ("hip", "knee", "ankle", "heel", "foot_index"):
+_LEG = ("hip", "knee", "ankle", "heel", "foot_index")
+
+
+def _legs(swing: np.ndarray) -> np.ndarray:
+    """Landmarks (F, 33, 3) of two legs swinging fore and aft in antiphase (``swing``: the left one's x),
+    the right one farther from the camera."""
+    world = np.zeros((len(swing), len(MEDIAPIPE_POSE_LANDMARKS), 3))
+    for part in _LEG:
         world[:, MEDIAPIPE_POSE_LANDMARKS.index(f"left_{part}"), 0] = swing
         world[:, MEDIAPIPE_POSE_LANDMARKS.index(f"right_{part}"), 0] = -swing
         world[:, MEDIAPIPE_POSE_LANDMARKS.index(f"right_{part}"), 2] = 0.2   # the far leg, by depth
-    bounced = world.copy()
+    return world
+
+
+def _exchanged(world: np.ndarray, wrong: np.ndarray) -> np.ndarray:
+    """``world`` with the legs' image-plane x, y exchanged on the ``wrong`` frames (depth kept)."""
+    left = [MEDIAPIPE_POSE_LANDMARKS.index(f"left_{p}") for p in _LEG]
+    right = [MEDIAPIPE_POSE_LANDMARKS.index(f"right_{p}") for p in _LEG]
+    out = world.copy()
+    out[np.ix_(wrong, left, [0, 1])] = world[np.ix_(wrong, right, [0, 1])]
+    out[np.ix_(wrong, right, [0, 1])] = world[np.ix_(wrong, left, [0, 1])]
+    return out
+
+
+def test_swapped_legs_are_found_from_the_legs_paths():
+    t = np.arange(120) / 30.0
+    world = _legs(0.3 * np.sin(2 * np.pi * t))  # the legs pass each other twice a second
     wrong = np.zeros(len(t), bool)
     wrong[30:45] = True  # from the crossing at 1 s the model keeps each label on the same side for 0.5 s
-    left = [MEDIAPIPE_POSE_LANDMARKS.index(f"left_{p}") for p in ("hip", "knee", "ankle", "heel", "foot_index")]
-    right = [MEDIAPIPE_POSE_LANDMARKS.index(f"right_{p}") for p in ("hip", "knee", "ankle", "heel", "foot_index")]
-    bounced[np.ix_(wrong, left, [0, 1])] = world[np.ix_(wrong, right, [0, 1])]
-    bounced[np.ix_(wrong, right, [0, 1])] = world[np.ix_(wrong, left, [0, 1])]
-    flips = leg_label_flips(bounced, MEDIAPIPE_POSE_LANDMARKS)
+    flips = leg_label_flips(_exchanged(world, wrong), MEDIAPIPE_POSE_LANDMARKS)
     assert (flips == wrong).mean() > 0.97
     assert not leg_label_flips(world, MEDIAPIPE_POSE_LANDMARKS).any()
+
+
+def test_legs_bounced_at_their_crossings_are_found_from_the_strides_rhythm():
+    fps = 30.0
+    t = np.arange(int(8 * fps)) / fps
+    cadence = 0.9 + 0.05 * np.sin(2 * np.pi * t / 8)   # strides per second, drifting slowly
+    world = _legs(0.3 * np.sin(2 * np.pi * np.cumsum(cadence) / fps))
+    world += np.random.default_rng(1).normal(0.0, 0.02, world.shape)   # the model's jitter
+    crossings = np.flatnonzero(np.diff(np.sign(world[:, MEDIAPIPE_POSE_LANDMARKS.index("left_ankle"), 0])))
+    wrong = np.zeros(len(t), bool)
+    wrong[crossings[2]:crossings[3]] = True                          # bounced for a whole half stride
+    wrong[crossings[6]:crossings[6] + 8] = True                      # bounced, then jumps back mid-stride
+    wrong[crossings[9]:crossings[9] + 4] = True
+    assert stride_frequency(_fore_aft_separation(world, MEDIAPIPE_POSE_LANDMARKS), fps) == pytest.approx(0.9, abs=0.05)
+    flips = leg_phase_swaps(_exchanged(world, wrong), MEDIAPIPE_POSE_LANDMARKS, fps)
+    apart = np.abs(world[:, MEDIAPIPE_POSE_LANDMARKS.index("left_ankle"), 0]) > 0.1  # near a crossing it hardly matters
+    assert (flips == wrong)[apart].mean() > 0.97 and (flips == wrong).mean() > 0.93
+    assert leg_phase_swaps(world, MEDIAPIPE_POSE_LANDMARKS, fps).mean() < 0.03
+
+
+def test_one_frame_spikes_are_removed_and_a_smooth_path_kept():
+    t = np.arange(90) / 30.0
+    path = np.stack([0.3 * np.sin(2 * np.pi * t), 0.1 * np.cos(2 * np.pi * t)], axis=1)
+    spiked = path.copy()
+    spiked[[20, 51], 0] += 0.4
+    cleaned = remove_spikes(spiked, 30.0)
+    assert np.abs(cleaned[[20, 51]] - path[[20, 51]]).max() < 0.05   # the running median stands in
+    untouched = np.ones(len(t), bool)
+    untouched[[20, 51]] = False
+    assert np.array_equal(cleaned[untouched], path[untouched])
+    assert np.array_equal(remove_spikes(path, 30.0), path)
 
 
 def test_a_half_turn_is_found_once_with_its_time():
