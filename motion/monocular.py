@@ -4,11 +4,13 @@ warnings a person recording the video can act on (docs/capture.md describes each
 MediaPipe's "world" landmarks are metric but centred between the hips, in the camera's axes: the walker
 never travels. The steps, in order, each small and separate (they are to move onto the motion core's
 capture-cleaning pipeline): stretches with the person in view (:func:`_stretches`), image-plane x, y with
-the model's depth (:func:`image_plane_world`), leg labels made continuous (:func:`leg_label_flips`), scale
-from the person's height, travel rebuilt from the foot point on the ground (:func:`stance_travel`, the same
-for a fixed, panning or hand-held camera because the pose is measured relative to the body), the walker
-frame (:func:`motion.frames.to_walker_frame`), left/right swapped where the body faces against its travel
-(the model often labels the near side "left" whichever way the person walks), turns and the view.
+the model's depth (:func:`image_plane_world`), one-frame spikes removed (:func:`remove_spikes`), leg labels
+made continuous (:func:`leg_label_flips` for jumps, :func:`leg_phase_swaps` for the stride's rhythm), a
+zero-phase low-pass (:func:`motion.filters.lowpass`), scale from the person's height, travel rebuilt from the foot point
+on the ground (:func:`stance_travel`, the same for a fixed, panning or hand-held camera because the pose
+is measured relative to the body), the walker frame (:func:`motion.frames.to_walker_frame`), left/right
+swapped where the body faces against its travel (the model often labels the near side "left" whichever
+way the person walks), turns and the view.
 
 Glossary: F frames, L landmarks (33), J canonical joints; ``track`` is a
 :class:`motion.formats.video.PoseTrack`.
@@ -20,12 +22,11 @@ import warnings
 
 import numpy as np
 from scipy.ndimage import gaussian_filter1d, median_filter, uniform_filter1d
-from scipy.signal import butter, sosfiltfilt
 from scipy.spatial.transform import Rotation
 
 from .cycles import find_cycles
 from .errors import GaitwebError, NotEnoughDataError
-from .filters import true_runs
+from .filters import lowpass, true_runs
 from .frames import body_facing, estimate_floor, to_walker_frame
 from .motion import INFERRED, NOT_TRACKED, TRACKED, Motion
 from .names import MEDIAPIPE_POSE_LANDMARKS, MEDIAPIPE_TO_CANONICAL, landmark_weights
@@ -49,7 +50,7 @@ SPIKE_MADS = 3.0             # … a landmark this many median absolute deviatio
 SPIKE_LEAST_M = 0.02         # … and this far (smaller jumps are the model's jitter, left to the low-pass)
 STRIDE_S = (0.6, 1.6)        # stride durations of walking, searched for the legs' rhythm
 RHYTHM_WINDOW_STRIDES = 0.8  # σ (strides) of the averaging that gives the legs' rhythm
-LANDMARK_CUTOFF_HZ = 6.0     # zero-phase low-pass of the landmarks once the legs are labelled (gait's band)
+LANDMARK_CUTOFF_HZ = 6.0     # zero-phase low-pass of the joints once the legs are labelled (gait's band)
 CROSSING_SHARE = 0.25        # the rhythm is clear of a crossing above this share of its typical size
 SCALE_SMOOTH_S = 0.5         # σ of the smoothing of the image → metres scale
 MAX_FOOT_SPEED = 3.0         # m/s relative to the pelvis; faster is a label glitch (clipped)
@@ -378,20 +379,6 @@ def remove_spikes(values: np.ndarray, fps: float, least: float = SPIKE_LEAST_M) 
     return np.where(spikes & np.isfinite(values), running, values)
 
 
-def low_pass(values: np.ndarray, fps: float, cutoff_hz: float = LANDMARK_CUTOFF_HZ) -> np.ndarray:
-    """(F, ...) ``values`` through a zero-phase 4th-order Butterworth low-pass along time (NaN rows bridged
-    for the filter and put back); walking's joint paths lie below about 6 Hz, the pose model's jitter above.
-    A stretch too short for the filter's padding is returned as it is."""
-    flat = values.reshape(len(values), -1)
-    if cutoff_hz >= 0.45 * fps or len(values) <= 27:
-        return values
-    missing = ~np.isfinite(flat).all(axis=1)
-    sos = butter(4, cutoff_hz / (fps / 2), output="sos")
-    smooth = sosfiltfilt(sos, _fill_nan_rows(flat), axis=0)
-    smooth[missing] = np.nan
-    return smooth.reshape(values.shape)
-
-
 def _fore_aft_separation(world: np.ndarray, landmarks: tuple[str, ...]) -> np.ndarray:
     """(F,) the feet's fore-aft separation, left minus right (knee, ankle, heel, toe averaged; image plane,
     along the separation's principal direction): it changes sign at every crossing of the legs."""
@@ -470,17 +457,20 @@ def _stretch_motion(track, shift: np.ndarray, stretch: tuple[int, int], scale: f
     world = remove_spikes(image_plane_world(track, stretch), rate)
     world = _swap_leg_xy(world, leg_label_flips(world, track.landmarks), track.landmarks)
     world = _swap_leg_xy(world, leg_phase_swaps(world, track.landmarks, rate), track.landmarks)
-    world = low_pass(world, rate) * scale
+    world = world * scale
     visibility = track.image[a:b, :, 2]
     camera_up = world @ np.diag([1.0, -1.0, -1.0])          # x right, y up, z towards the camera
     joints = np.einsum("jl,flk->fjk", _WEIGHTS, camera_up)
     confidence = np.einsum("jl,fl->fj", _WEIGHTS, visibility)
     grid, fps = _uniform_grid(times)
     positions = _resample(times, joints, grid)
+    smoothed = lowpass(Motion(_skeleton(positions), fps, positions=positions), LANDMARK_CUTOFF_HZ)
+    positions = smoothed.positions   # the skeleton's offsets are then taken from the smoothed joints
     tracking = _tracking(_resample(times, confidence, grid))
     image_speed = _resample(times, _image_speed(track, shift, stretch), grid)
     hip_centred = Motion(_skeleton(positions), fps, positions=positions, tracking=tracking, source=track.source,
-                         format="video", meta={"space": "camera", "start_s": float(times[0])})
+                         format="video", meta={"space": "camera", "start_s": float(times[0]),
+                                               "filters": smoothed.meta["filters"]})
     floor = estimate_floor(hip_centred)
     travel = stance_travel(hip_centred, floor.normal, image_speed)
     camera = hip_centred.copy(positions=positions + travel[:, None, :])
