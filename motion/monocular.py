@@ -51,6 +51,11 @@ SPIKE_LEAST_M = 0.02         # … and this far (smaller jumps are the model's j
 STRIDE_S = (0.6, 1.6)        # stride durations of walking, searched for the legs' rhythm
 RHYTHM_WINDOW_STRIDES = 0.8  # σ (strides) of the averaging that gives the legs' rhythm
 LANDMARK_CUTOFF_HZ = 6.0     # zero-phase low-pass of the joints once the legs are labelled (gait's band)
+MAX_OBLIQUE_DEG = 60.0       # the walk's angle to the image plane is capped here (front views: depth unknown)
+OBLIQUE_WINDOW_S = 1.5       # σ-window over which the walk's angle to the image plane is measured
+#: Leg bones (parent, child) that swing in the sagittal plane, parents before children.
+_SAGITTAL_BONES = tuple((f"{s}_{a}", f"{s}_{b}") for s in ("left", "right")
+                        for a, b in (("hip", "knee"), ("knee", "ankle"), ("ankle", "heel"), ("ankle", "foot_index")))
 CROSSING_SHARE = 0.25        # the rhythm is clear of a crossing above this share of its typical size
 SCALE_SMOOTH_S = 0.5         # σ of the smoothing of the image → metres scale
 MAX_FOOT_SPEED = 3.0         # m/s relative to the pelvis; faster is a label glitch (clipped)
@@ -431,6 +436,43 @@ def leg_phase_swaps(world: np.ndarray, landmarks: tuple[str, ...], fps: float) -
     return median_filter(flips, size=3, mode="nearest")
 
 
+def oblique_angle(world: np.ndarray, model_world: np.ndarray, landmarks: tuple[str, ...], fps: float) -> np.ndarray:
+    """(F,) the walk's angle α to the image plane (radians, 0 for a side view, at most ``MAX_OBLIQUE_DEG``)
+    from the shoulders' width: the shoulder line is square to the walk, so the image shows its width W
+    as W sin α. W is the model's 3-D shoulder width over the stretch (its depth is poor, but its median
+    over many frames and body turns is near the true width); the ratio is averaged over
+    ``OBLIQUE_WINDOW_S`` (the shoulders swing a little with every step)."""
+    left, right = landmarks.index("left_shoulder"), landmarks.index("right_shoulder")
+    seen = np.abs(_fill_nan_rows(world[:, left, :1] - world[:, right, :1])[:, 0])
+    width = np.nanpercentile(np.linalg.norm(model_world[:, left] - model_world[:, right], axis=1), 90)
+    ratio = gaussian_filter1d(seen, max(1.0, OBLIQUE_WINDOW_S * fps / 2), mode="nearest") / max(width, 1e-6)
+    return np.arcsin(np.clip(ratio, 0.0, np.sin(np.radians(MAX_OBLIQUE_DEG))))
+
+
+def sagittal_depth(world: np.ndarray, landmarks: tuple[str, ...], angle: np.ndarray, toward: np.ndarray) -> np.ndarray:
+    """``world`` with the legs' depth rebuilt from the image for a walk at ``angle`` (F,) to the image plane:
+    a leg bone lies in the sagittal plane, so its depth is its image x times tan α, signed by ``toward``
+    (F,) ±1 (+1: a bone's image x grows away from the camera). The model keeps an oblique walk's legs
+    nearly flat, as if seen from the side; the hips keep the model's depth."""
+    out = world.copy()
+    slope = np.tan(angle) * toward
+    for parent, child in _SAGITTAL_BONES:
+        a, b = landmarks.index(parent), landmarks.index(child)
+        out[:, b, 2] = out[:, a, 2] + (world[:, b, 0] - world[:, a, 0]) * slope
+    return out
+
+
+def _depth_sign(track, shift: np.ndarray, stretch: tuple[int, int], fps: float) -> np.ndarray:
+    """(frames of the stretch,) ±1: +1 where the walker recedes (the person's image shrinks) while crossing
+    the image towards +x, or approaches while crossing towards −x; −1 otherwise."""
+    a, b = stretch
+    box = person_boxes(track, margin=0.0)[a:b]
+    sigma = max(1.0, OBLIQUE_WINDOW_S * fps / 2)
+    growth = np.gradient(gaussian_filter1d(np.log(_fill_nan_rows((box[:, 3] - box[:, 1])[:, None])[:, 0]), sigma))
+    across = gaussian_filter1d(np.nan_to_num(_image_speed(track, shift, stretch)), sigma)
+    return np.where(np.sign(across) * np.sign(growth) > 0, -1.0, 1.0)
+
+
 def image_plane_world(track, stretch: tuple[int, int]) -> np.ndarray:
     """The stretch's world landmarks with x, y taken from the image (weak perspective): the 2-D landmarks
     are what the model sees best, its depth what it guesses. Image offsets from the mid-hip are scaled to
@@ -457,7 +499,8 @@ def _stretch_motion(track, shift: np.ndarray, stretch: tuple[int, int], scale: f
     world = remove_spikes(image_plane_world(track, stretch), rate)
     world = _swap_leg_xy(world, leg_label_flips(world, track.landmarks), track.landmarks)
     world = _swap_leg_xy(world, leg_phase_swaps(world, track.landmarks, rate), track.landmarks)
-    world = world * scale
+    angle = oblique_angle(world, track.world[a:b], track.landmarks, rate)
+    world = sagittal_depth(world, track.landmarks, angle, _depth_sign(track, shift, stretch, rate)) * scale
     visibility = track.image[a:b, :, 2]
     camera_up = world @ np.diag([1.0, -1.0, -1.0])          # x right, y up, z towards the camera
     joints = np.einsum("jl,flk->fjk", _WEIGHTS, camera_up)
