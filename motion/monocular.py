@@ -5,8 +5,9 @@ MediaPipe's "world" landmarks are metric but centred between the hips, in the ca
 never travels. The steps, in order, each small and separate (they are to move onto the motion core's
 capture-cleaning pipeline): stretches with the person in view (:func:`_stretches`), image-plane x, y with
 the model's depth (:func:`image_plane_world`), one-frame spikes removed (:func:`remove_spikes`), leg labels
-made continuous (:func:`leg_label_flips` for jumps, :func:`leg_phase_swaps` for the stride's rhythm), a
-zero-phase low-pass (:func:`motion.filters.lowpass`), scale from the person's height, travel rebuilt from the foot point
+made continuous (:func:`leg_label_flips` for jumps, :func:`leg_phase_swaps` for the stride's rhythm), the
+legs' depth rebuilt for an oblique walk (:func:`oblique_angle`, :func:`sagittal_depth`), scale from the
+person's height, a zero-phase low-pass (:func:`motion.filters.lowpass`), travel rebuilt from the foot point
 on the ground (:func:`stance_travel`, the same for a fixed, panning or hand-held camera because the pose
 is measured relative to the body), the walker frame (:func:`motion.frames.to_walker_frame`), left/right
 swapped where the body faces against its travel (the model often labels the near side "left" whichever

@@ -21,7 +21,9 @@ from motion.monocular import (
     find_turns,
     leg_label_flips,
     leg_phase_swaps,
+    oblique_angle,
     remove_spikes,
+    sagittal_depth,
     stance_travel,
     stride_frequency,
 )
@@ -109,6 +111,31 @@ def test_legs_bounced_at_their_crossings_are_found_from_the_strides_rhythm():
     apart = np.abs(world[:, MEDIAPIPE_POSE_LANDMARKS.index("left_ankle"), 0]) > 0.1  # near a crossing it hardly matters
     assert (flips == wrong)[apart].mean() > 0.97 and (flips == wrong).mean() > 0.93
     assert leg_phase_swaps(world, MEDIAPIPE_POSE_LANDMARKS, fps).mean() < 0.03
+
+
+def test_an_oblique_walks_angle_comes_from_the_shoulders_and_gives_the_legs_depth():
+    fps, angle = 30.0, np.radians(45.0)
+    t = np.arange(int(3 * fps)) / fps
+    world = _legs(np.zeros_like(t))
+    names = MEDIAPIPE_POSE_LANDMARKS
+    fore = 0.3 * np.sin(2 * np.pi * t)   # the left ankle's lead along the walk, metres
+    model = world.copy()
+    for side, sign in (("left", 1.0), ("right", -1.0)):
+        shoulder = names.index(f"{side}_shoulder")
+        world[:, shoulder, 0] = sign * 0.2 * np.sin(angle)   # a 0.4 m shoulder line, square to the walk
+        model[:, shoulder] = [sign * 0.2, 0.0, 0.0]          # the model's 3-D width, whatever its depth
+        world[:, names.index(f"{side}_knee"), 1] = 0.45
+        ankle = names.index(f"{side}_ankle")
+        world[:, ankle, :] = [0.0, 0.9, 0.0]
+        world[:, ankle, 0] = sign * fore * np.cos(angle)     # what the image shows of the lead
+    found = oblique_angle(world, model, names, fps)
+    assert np.degrees(found) == pytest.approx(45.0, abs=1.0)
+    rebuilt = sagittal_depth(world, names, found, np.ones_like(t))
+    lead = rebuilt[:, names.index("left_ankle")] - rebuilt[:, names.index("left_knee")]
+    assert np.allclose(np.hypot(lead[:, 0], lead[:, 2]), np.abs(fore), atol=0.01)   # the lead, full length
+    side_on = world.copy()
+    side_on[:, [names.index("left_shoulder"), names.index("right_shoulder")], 0] = 0.0
+    assert np.degrees(oblique_angle(side_on, model, names, fps)).max() < 1.0
 
 
 def test_one_frame_spikes_are_removed_and_a_smooth_path_kept():
@@ -269,11 +296,11 @@ def test_rendered_walk_is_captured_like_the_walk_that_drew_it(tmp_path):
                            width=640, height=360)
     result = capture_video(rendered.video, height=rendered.height_m, avatar=tmp_path / "avatar.json", preview=None)
     found = compare(result.motions, rendered.truth)
-    assert found.n_cycles >= 1   # recall is reported by bench/capture.py (docs/capture.md)
+    assert found.n_cycles >= found.n_cycles_truth // 2   # 7 of 9 here; recall over the set: bench/capture.py
     assert found.cycle_error <= 0.05
-    # stride is not asserted: on a fresh-clone CI run the same case measured 66 % off once (7 % elsewhere);
-    # the stride error is reported by bench/capture.py and left open in issue 12
-    assert np.isfinite(found.stride_error)
+    # 5.9 % here (the first rebuild: 40 %, its forwards sign flipping for a few frames with the panning
+    # camera); the 10 % goal is checked over the full set by bench/capture.py, this bound catches a relapse
+    assert found.stride_error <= 0.15
     assert found.knee_rms_deg <= 12 and found.hip_rms_deg <= 12
     for name, true in colours.items():
         assert delta_e(getattr(result.avatar.attributes, name), true) <= 12, name
