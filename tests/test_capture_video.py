@@ -298,7 +298,7 @@ def test_rendered_walk_is_captured_like_the_walk_that_drew_it(tmp_path):
     found = compare(result.motions, rendered.truth)
     assert found.n_cycles >= found.n_cycles_truth // 2   # 7 of 9 here; recall over the set: bench/capture.py
     assert found.cycle_error <= 0.05
-    # 5.9 % here (the first rebuild: 40 %, its forwards sign flipping for a few frames with the panning
+    # 2.5 % here (the first rebuild: 40 %, its forwards sign flipping for a few frames with the panning
     # camera); the 10 % goal is checked over the full set by bench/capture.py, this bound catches a relapse
     assert found.stride_error <= 0.15
     assert found.knee_rms_deg <= 12 and found.hip_rms_deg <= 12
