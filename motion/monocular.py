@@ -4,11 +4,14 @@ warnings a person recording the video can act on (docs/capture.md describes each
 MediaPipe's "world" landmarks are metric but centred between the hips, in the camera's axes: the walker
 never travels. The steps, in order, each small and separate (they are to move onto the motion core's
 capture-cleaning pipeline): stretches with the person in view (:func:`_stretches`), image-plane x, y with
-the model's depth (:func:`image_plane_world`), leg labels made continuous (:func:`leg_label_flips`), scale
-from the person's height, travel rebuilt from the foot point on the ground (:func:`stance_travel`, the same
-for a fixed, panning or hand-held camera because the pose is measured relative to the body), the walker
-frame (:func:`motion.frames.to_walker_frame`), left/right swapped where the body faces against its travel
-(the model often labels the near side "left" whichever way the person walks), turns and the view.
+the model's depth (:func:`image_plane_world`), one-frame spikes removed (:func:`remove_spikes`), leg labels
+made continuous (:func:`leg_label_flips` for jumps, :func:`leg_phase_swaps` for the stride's rhythm), the
+legs' depth rebuilt for an oblique walk (:func:`oblique_angle`, :func:`sagittal_depth`), scale from the
+person's height, a zero-phase low-pass (:func:`motion.filters.lowpass`), travel rebuilt from the foot point
+on the ground (:func:`stance_travel`, the same for a fixed, panning or hand-held camera because the pose
+is measured relative to the body), the walker frame (:func:`motion.frames.to_walker_frame`), left/right
+swapped where the body faces against its travel (the model often labels the near side "left" whichever
+way the person walks), turns and the view.
 
 Glossary: F frames, L landmarks (33), J canonical joints; ``track`` is a
 :class:`motion.formats.video.PoseTrack`.
@@ -24,7 +27,7 @@ from scipy.spatial.transform import Rotation
 
 from .cycles import find_cycles
 from .errors import GaitwebError, NotEnoughDataError
-from .filters import true_runs
+from .filters import lowpass, true_runs
 from .frames import body_facing, estimate_floor, to_walker_frame
 from .motion import INFERRED, NOT_TRACKED, TRACKED, Motion
 from .names import MEDIAPIPE_POSE_LANDMARKS, MEDIAPIPE_TO_CANONICAL, landmark_weights
@@ -43,6 +46,18 @@ TURN_RATE_DEG_S = 45.0       # heading rate above which the walker is turning
 VIEW_SIDE_DEG, VIEW_FRONT_DEG = 65.0, 25.0   # angle walk ↔ camera axis above: side, below: front
 LEG_SWAP_COST = 0.03        # metres of acceleration an exchanged-legs frame must save
 _LEG_PARTS = ("hip", "knee", "ankle", "heel", "foot_index")
+SPIKE_WINDOW_S = 0.17        # median window of the one-frame spike removal of the image landmarks
+SPIKE_MADS = 3.0             # … a landmark this many median absolute deviations off its running median is a spike
+SPIKE_LEAST_M = 0.02         # … and this far (smaller jumps are the model's jitter, left to the low-pass)
+STRIDE_S = (0.6, 1.6)        # stride durations of walking, searched for the legs' rhythm
+RHYTHM_WINDOW_STRIDES = 0.8  # σ (strides) of the averaging that gives the legs' rhythm
+LANDMARK_CUTOFF_HZ = 6.0     # zero-phase low-pass of the joints once the legs are labelled (gait's band)
+MAX_OBLIQUE_DEG = 60.0       # the walk's angle to the image plane is capped here (front views: depth unknown)
+OBLIQUE_WINDOW_S = 1.5       # σ-window over which the walk's angle to the image plane is measured
+#: Leg bones (parent, child) that swing in the sagittal plane, parents before children.
+_SAGITTAL_BONES = tuple((f"{s}_{a}", f"{s}_{b}") for s in ("left", "right")
+                        for a, b in (("hip", "knee"), ("knee", "ankle"), ("ankle", "heel"), ("ankle", "foot_index")))
+CROSSING_SHARE = 0.25        # the rhythm is clear of a crossing above this share of its typical size
 SCALE_SMOOTH_S = 0.5         # σ of the smoothing of the image → metres scale
 MAX_FOOT_SPEED = 3.0         # m/s relative to the pelvis; faster is a label glitch (clipped)
 STANCE_SMOOTH_S = 0.04       # σ of the smoothing of the feet's velocities relative to the pelvis
@@ -260,18 +275,32 @@ def stance_travel(hip_centred: Motion, up: np.ndarray, image_speed: np.ndarray |
     along = np.einsum("fsk,fk->fs", velocity, facing)
     # a foot glides back slowly for ~60 % of a stride and swings forwards fast for the rest: the skew of its
     # velocity along the true forwards is positive (clipped, so that a label glitch's spike cannot decide)
-    window = max(3, int(round(2.0 * fps)))
     clipped = np.clip(along, -MAX_FOOT_SPEED, MAX_FOOT_SPEED) ** 3
-    skew = uniform_filter1d(clipped.sum(axis=1), window, mode="nearest")
-    evidence = skew / np.maximum(uniform_filter1d(np.abs(clipped).sum(axis=1), window, mode="nearest"), 1e-9)
+    evidence = clipped.sum(axis=1) / np.maximum(np.abs(clipped).sum(axis=1).mean(), 1e-9)
     if image_speed is not None:  # body heights per second across the view; ~0.6 for a walk seen side on
         evidence = evidence + np.clip(np.nan_to_num(image_speed) * facing[:, 0] / 0.3, -1.0, 1.0)
-    along *= np.where(evidence < 0, -1.0, 1.0)[:, None]
+    along *= _facing_signs(facing, evidence, max(3, int(round(2.0 * fps))))[:, None]
     stance = np.argmin(along, axis=1)
     ground = median_filter(-velocity[np.arange(len(velocity)), stance], size=(max(1, int(0.15 * fps)) | 1, 1),
                            mode="nearest")
     travel = np.cumsum(ground, axis=0) / fps
     return travel - travel[0]
+
+
+def _facing_signs(facing: np.ndarray, evidence: np.ndarray, window: int) -> np.ndarray:
+    """(F,) ±1: whether the body's facing points forwards, from the frames' ``evidence`` (positive: it
+    does) averaged over ``window`` frames.
+
+    The average is taken in one orientation: where the facing's heading has turned over (by more than 90°
+    from the start, in steps of 180°: the model renamed the legs, or the walker turned with them) the
+    evidence is counted with its sign reversed, so that a window across the flip does not cancel itself.
+    A sign per frame from the frame's own evidence would let a few frames of bad evidence (the background
+    of a panning camera) send the walker backwards; a walker who turns round while the model keeps
+    calling the near side "left" changes the sign of the averaged evidence, so both passes go forwards."""
+    heading = np.unwrap(np.arctan2(facing[:, 0], facing[:, 2]))
+    parity = np.where(np.rint((heading - heading[0]) / np.pi).astype(int) % 2 == 0, 1.0, -1.0)
+    averaged = parity * uniform_filter1d(np.nan_to_num(evidence) * parity, window, mode="nearest")
+    return np.where(averaged < 0, -1.0, 1.0)
 
 
 def _fill_nan_rows(values: np.ndarray) -> np.ndarray:
@@ -340,6 +369,111 @@ def _swap_leg_xy(world: np.ndarray, rows: np.ndarray, landmarks: tuple[str, ...]
     return out
 
 
+def remove_spikes(values: np.ndarray, fps: float, least: float = SPIKE_LEAST_M) -> np.ndarray:
+    """(F, ...) ``values`` with one- or two-frame spikes replaced by their running median (a Hampel filter
+    along time: a sample more than ``SPIKE_MADS`` scaled median absolute deviations, and more than
+    ``least``, off the median of the ``SPIKE_WINDOW_S`` around it). The pose model's landmarks jump for
+    single frames where a limb is hidden; a low-pass filter would smear such a jump over the neighbouring
+    frames instead of removing it."""
+    size = max(3, int(round(SPIKE_WINDOW_S * fps)) | 1)
+    shape = (size,) + (1,) * (values.ndim - 1)
+    filled = _fill_nan_rows(values.reshape(len(values), -1)).reshape(values.shape)
+    running = median_filter(filled, size=shape, mode="nearest")
+    deviation = np.abs(filled - running)
+    scale = 1.4826 * median_filter(deviation, size=shape, mode="nearest")
+    spikes = deviation > np.maximum(SPIKE_MADS * scale, least)
+    return np.where(spikes & np.isfinite(values), running, values)
+
+
+def _fore_aft_separation(world: np.ndarray, landmarks: tuple[str, ...]) -> np.ndarray:
+    """(F,) the feet's fore-aft separation, left minus right (knee, ankle, heel, toe averaged; image plane,
+    along the separation's principal direction): it changes sign at every crossing of the legs."""
+    left = [landmarks.index(f"left_{p}") for p in _LEG_PARTS[1:]]
+    right = [landmarks.index(f"right_{p}") for p in _LEG_PARTS[1:]]
+    separation = _fill_nan_rows(np.nanmean(world[:, left, :2] - world[:, right, :2], axis=1))
+    axis = np.linalg.svd(separation - np.median(separation, axis=0), full_matrices=False)[2][0]
+    return separation @ axis
+
+
+def stride_frequency(fore_aft: np.ndarray, fps: float) -> float:
+    """Strides per second: half the strongest frequency of the separation's size |s| (it peaks twice a
+    stride whichever leg is ahead, so label swaps do not disturb it), searched over walking's cadences
+    (``STRIDE_S``: strides of 0.6–1.6 s)."""
+    size = np.abs(fore_aft) - np.abs(fore_aft).mean()
+    n = 4 * len(size)   # zero-padded: finer frequency steps
+    power = np.abs(np.fft.rfft(size * np.hanning(len(size)), n)) ** 2
+    frequency = np.fft.rfftfreq(n, 1.0 / fps)
+    band = (frequency >= 2 / STRIDE_S[1]) & (frequency <= 2 / STRIDE_S[0])
+    return float(frequency[band][np.argmax(power[band])] / 2) if band.any() else 1.0
+
+
+def leg_phase_swaps(world: np.ndarray, landmarks: tuple[str, ...], fps: float) -> np.ndarray:
+    """(F,) frames whose legs' image-plane coordinates (x, y) belong to the other leg, from the stride's
+    rhythm.
+
+    The feet's fore-aft separation swings like a sinusoid at the stride frequency (positive while the left
+    foot is ahead). Where the model "bounces" the legs apart at a crossing instead of letting them pass,
+    or swaps them for a few frames, the separation has the wrong sign. Its rhythm, demodulated at the
+    stride frequency and averaged over about a stride (a complex low-pass: slowly varying amplitude and
+    phase follow a changing cadence), is hardly moved by those stretches; a frame whose separation
+    disagrees in sign with that rhythm, where the rhythm is clear of the crossing, has its legs exchanged.
+    Two passes: the second rhythm is measured on the legs as the first one relabelled them."""
+    n = len(world)
+    fore_aft = _fore_aft_separation(world, landmarks)
+    flips = np.zeros(n, bool)
+    if n < 3 or not np.isfinite(fore_aft).all():
+        return flips
+    frequency = stride_frequency(fore_aft, fps)
+    carrier = np.exp(2j * np.pi * frequency * np.arange(n) / fps)
+    sigma = max(1.0, RHYTHM_WINDOW_STRIDES * fps / frequency)
+    for _ in range(2):
+        observed = np.where(flips, -fore_aft, fore_aft)
+        baseband = observed / carrier
+        smooth = gaussian_filter1d(baseband.real, sigma, mode="nearest") + 1j * gaussian_filter1d(
+            baseband.imag, sigma, mode="nearest")
+        rhythm = 2 * np.real(smooth * carrier)
+        clear = np.abs(rhythm) > CROSSING_SHARE * np.percentile(np.abs(rhythm), 90)
+        flips = np.where(clear, np.sign(fore_aft) != np.sign(rhythm), flips)
+    return median_filter(flips, size=3, mode="nearest")
+
+
+def oblique_angle(world: np.ndarray, model_world: np.ndarray, landmarks: tuple[str, ...], fps: float) -> np.ndarray:
+    """(F,) the walk's angle α to the image plane (radians, 0 for a side view, at most ``MAX_OBLIQUE_DEG``)
+    from the shoulders' width: the shoulder line is square to the walk, so the image shows its width W
+    as W sin α. W is the model's 3-D shoulder width over the stretch (its depth is poor, but its median
+    over many frames and body turns is near the true width); the ratio is averaged over
+    ``OBLIQUE_WINDOW_S`` (the shoulders swing a little with every step)."""
+    left, right = landmarks.index("left_shoulder"), landmarks.index("right_shoulder")
+    seen = np.abs(_fill_nan_rows(world[:, left, :1] - world[:, right, :1])[:, 0])
+    width = np.nanpercentile(np.linalg.norm(model_world[:, left] - model_world[:, right], axis=1), 90)
+    ratio = gaussian_filter1d(seen, max(1.0, OBLIQUE_WINDOW_S * fps / 2), mode="nearest") / max(width, 1e-6)
+    return np.arcsin(np.clip(ratio, 0.0, np.sin(np.radians(MAX_OBLIQUE_DEG))))
+
+
+def sagittal_depth(world: np.ndarray, landmarks: tuple[str, ...], angle: np.ndarray, toward: np.ndarray) -> np.ndarray:
+    """``world`` with the legs' depth rebuilt from the image for a walk at ``angle`` (F,) to the image plane:
+    a leg bone lies in the sagittal plane, so its depth is its image x times tan α, signed by ``toward``
+    (F,) ±1 (+1: a bone's image x grows away from the camera). The model keeps an oblique walk's legs
+    nearly flat, as if seen from the side; the hips keep the model's depth."""
+    out = world.copy()
+    slope = np.tan(angle) * toward
+    for parent, child in _SAGITTAL_BONES:
+        a, b = landmarks.index(parent), landmarks.index(child)
+        out[:, b, 2] = out[:, a, 2] + (world[:, b, 0] - world[:, a, 0]) * slope
+    return out
+
+
+def _depth_sign(track, shift: np.ndarray, stretch: tuple[int, int], fps: float) -> np.ndarray:
+    """(frames of the stretch,) ±1: +1 where the walker recedes (the person's image shrinks) while crossing
+    the image towards +x, or approaches while crossing towards −x; −1 otherwise."""
+    a, b = stretch
+    box = person_boxes(track, margin=0.0)[a:b]
+    sigma = max(1.0, OBLIQUE_WINDOW_S * fps / 2)
+    growth = np.gradient(gaussian_filter1d(np.log(_fill_nan_rows((box[:, 3] - box[:, 1])[:, None])[:, 0]), sigma))
+    across = gaussian_filter1d(np.nan_to_num(_image_speed(track, shift, stretch)), sigma)
+    return np.where(np.sign(across) * np.sign(growth) > 0, -1.0, 1.0)
+
+
 def image_plane_world(track, stretch: tuple[int, int]) -> np.ndarray:
     """The stretch's world landmarks with x, y taken from the image (weak perspective): the 2-D landmarks
     are what the model sees best, its depth what it guesses. Image offsets from the mid-hip are scaled to
@@ -362,19 +496,25 @@ def _stretch_motion(track, shift: np.ndarray, stretch: tuple[int, int], scale: f
     """One stretch as a Motion in the walker frame (uniform rate, metric, travel rebuilt)."""
     a, b = stretch
     times = track.times[a:b]
-    world = image_plane_world(track, stretch)
-    flips = leg_label_flips(world, track.landmarks)
-    world = _swap_leg_xy(world, flips, track.landmarks) * scale
+    rate = 1.0 / max(float(np.median(np.diff(times))), 1e-3) if len(times) > 1 else 30.0
+    world = remove_spikes(image_plane_world(track, stretch), rate)
+    world = _swap_leg_xy(world, leg_label_flips(world, track.landmarks), track.landmarks)
+    world = _swap_leg_xy(world, leg_phase_swaps(world, track.landmarks, rate), track.landmarks)
+    angle = oblique_angle(world, track.world[a:b], track.landmarks, rate)
+    world = sagittal_depth(world, track.landmarks, angle, _depth_sign(track, shift, stretch, rate)) * scale
     visibility = track.image[a:b, :, 2]
     camera_up = world @ np.diag([1.0, -1.0, -1.0])          # x right, y up, z towards the camera
     joints = np.einsum("jl,flk->fjk", _WEIGHTS, camera_up)
     confidence = np.einsum("jl,fl->fj", _WEIGHTS, visibility)
     grid, fps = _uniform_grid(times)
     positions = _resample(times, joints, grid)
+    smoothed = lowpass(Motion(_skeleton(positions), fps, positions=positions), LANDMARK_CUTOFF_HZ)
+    positions = smoothed.positions   # the skeleton's offsets are then taken from the smoothed joints
     tracking = _tracking(_resample(times, confidence, grid))
     image_speed = _resample(times, _image_speed(track, shift, stretch), grid)
     hip_centred = Motion(_skeleton(positions), fps, positions=positions, tracking=tracking, source=track.source,
-                         format="video", meta={"space": "camera", "start_s": float(times[0])})
+                         format="video", meta={"space": "camera", "start_s": float(times[0]),
+                                               "filters": smoothed.meta["filters"]})
     floor = estimate_floor(hip_centred)
     travel = stance_travel(hip_centred, floor.normal, image_speed)
     camera = hip_centred.copy(positions=positions + travel[:, None, :])

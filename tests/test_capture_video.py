@@ -14,7 +14,19 @@ import pytest
 from motion.cycles import find_cycles
 from motion.formats.video import capture_document, iter_frames, phase_shifts, probe_video, write_capture_json
 from motion.io import detect_format, load, load_segments
-from motion.monocular import _NAMES, _skeleton, find_turns, leg_label_flips, stance_travel
+from motion.monocular import (
+    _NAMES,
+    _fore_aft_separation,
+    _skeleton,
+    find_turns,
+    leg_label_flips,
+    leg_phase_swaps,
+    oblique_angle,
+    remove_spikes,
+    sagittal_depth,
+    stance_travel,
+    stride_frequency,
+)
 from motion.motion import Motion
 from motion.names import MEDIAPIPE_POSE_LANDMARKS
 from motion.walker import generate_walker
@@ -49,24 +61,94 @@ def test_stance_foot_rebuilds_the_travel_of_a_hip_centred_walker():
     assert travel[-1, 2] > 0  # forwards, the way the walker faces
 
 
-def test_swapped_legs_are_found_from_the_legs_paths():
-    t = np.arange(120) / 30.0
-    world = np.zeros((len(t), len(MEDIAPIPE_POSE_LANDMARKS), 3))
-    swing = 0.3 * np.sin(2 * np.pi * t)  # the legs pass each other twice a second
-    for part in ("hip", "knee", "ankle", "heel", "foot_index"):
+_LEG = ("hip", "knee", "ankle", "heel", "foot_index")
+
+
+def _legs(swing: np.ndarray) -> np.ndarray:
+    """Landmarks (F, 33, 3) of two legs swinging fore and aft in antiphase (``swing``: the left one's x),
+    the right one farther from the camera."""
+    world = np.zeros((len(swing), len(MEDIAPIPE_POSE_LANDMARKS), 3))
+    for part in _LEG:
         world[:, MEDIAPIPE_POSE_LANDMARKS.index(f"left_{part}"), 0] = swing
         world[:, MEDIAPIPE_POSE_LANDMARKS.index(f"right_{part}"), 0] = -swing
         world[:, MEDIAPIPE_POSE_LANDMARKS.index(f"right_{part}"), 2] = 0.2   # the far leg, by depth
-    bounced = world.copy()
+    return world
+
+
+def _exchanged(world: np.ndarray, wrong: np.ndarray) -> np.ndarray:
+    """``world`` with the legs' image-plane x, y exchanged on the ``wrong`` frames (depth kept)."""
+    left = [MEDIAPIPE_POSE_LANDMARKS.index(f"left_{p}") for p in _LEG]
+    right = [MEDIAPIPE_POSE_LANDMARKS.index(f"right_{p}") for p in _LEG]
+    out = world.copy()
+    out[np.ix_(wrong, left, [0, 1])] = world[np.ix_(wrong, right, [0, 1])]
+    out[np.ix_(wrong, right, [0, 1])] = world[np.ix_(wrong, left, [0, 1])]
+    return out
+
+
+def test_swapped_legs_are_found_from_the_legs_paths():
+    t = np.arange(120) / 30.0
+    world = _legs(0.3 * np.sin(2 * np.pi * t))  # the legs pass each other twice a second
     wrong = np.zeros(len(t), bool)
     wrong[30:45] = True  # from the crossing at 1 s the model keeps each label on the same side for 0.5 s
-    left = [MEDIAPIPE_POSE_LANDMARKS.index(f"left_{p}") for p in ("hip", "knee", "ankle", "heel", "foot_index")]
-    right = [MEDIAPIPE_POSE_LANDMARKS.index(f"right_{p}") for p in ("hip", "knee", "ankle", "heel", "foot_index")]
-    bounced[np.ix_(wrong, left, [0, 1])] = world[np.ix_(wrong, right, [0, 1])]
-    bounced[np.ix_(wrong, right, [0, 1])] = world[np.ix_(wrong, left, [0, 1])]
-    flips = leg_label_flips(bounced, MEDIAPIPE_POSE_LANDMARKS)
+    flips = leg_label_flips(_exchanged(world, wrong), MEDIAPIPE_POSE_LANDMARKS)
     assert (flips == wrong).mean() > 0.97
     assert not leg_label_flips(world, MEDIAPIPE_POSE_LANDMARKS).any()
+
+
+def test_legs_bounced_at_their_crossings_are_found_from_the_strides_rhythm():
+    fps = 30.0
+    t = np.arange(int(8 * fps)) / fps
+    cadence = 0.9 + 0.05 * np.sin(2 * np.pi * t / 8)   # strides per second, drifting slowly
+    world = _legs(0.3 * np.sin(2 * np.pi * np.cumsum(cadence) / fps))
+    world += np.random.default_rng(1).normal(0.0, 0.02, world.shape)   # the model's jitter
+    crossings = np.flatnonzero(np.diff(np.sign(world[:, MEDIAPIPE_POSE_LANDMARKS.index("left_ankle"), 0])))
+    wrong = np.zeros(len(t), bool)
+    wrong[crossings[2]:crossings[3]] = True                          # bounced for a whole half stride
+    wrong[crossings[6]:crossings[6] + 8] = True                      # bounced, then jumps back mid-stride
+    wrong[crossings[9]:crossings[9] + 4] = True
+    assert stride_frequency(_fore_aft_separation(world, MEDIAPIPE_POSE_LANDMARKS), fps) == pytest.approx(0.9, abs=0.05)
+    flips = leg_phase_swaps(_exchanged(world, wrong), MEDIAPIPE_POSE_LANDMARKS, fps)
+    apart = np.abs(world[:, MEDIAPIPE_POSE_LANDMARKS.index("left_ankle"), 0]) > 0.1  # near a crossing it hardly matters
+    assert (flips == wrong)[apart].mean() > 0.97 and (flips == wrong).mean() > 0.93
+    assert leg_phase_swaps(world, MEDIAPIPE_POSE_LANDMARKS, fps).mean() < 0.03
+
+
+def test_an_oblique_walks_angle_comes_from_the_shoulders_and_gives_the_legs_depth():
+    fps, angle = 30.0, np.radians(45.0)
+    t = np.arange(int(3 * fps)) / fps
+    world = _legs(np.zeros_like(t))
+    names = MEDIAPIPE_POSE_LANDMARKS
+    fore = 0.3 * np.sin(2 * np.pi * t)   # the left ankle's lead along the walk, metres
+    model = world.copy()
+    for side, sign in (("left", 1.0), ("right", -1.0)):
+        shoulder = names.index(f"{side}_shoulder")
+        world[:, shoulder, 0] = sign * 0.2 * np.sin(angle)   # a 0.4 m shoulder line, square to the walk
+        model[:, shoulder] = [sign * 0.2, 0.0, 0.0]          # the model's 3-D width, whatever its depth
+        world[:, names.index(f"{side}_knee"), 1] = 0.45
+        ankle = names.index(f"{side}_ankle")
+        world[:, ankle, :] = [0.0, 0.9, 0.0]
+        world[:, ankle, 0] = sign * fore * np.cos(angle)     # what the image shows of the lead
+    found = oblique_angle(world, model, names, fps)
+    assert np.degrees(found) == pytest.approx(45.0, abs=1.0)
+    rebuilt = sagittal_depth(world, names, found, np.ones_like(t))
+    lead = rebuilt[:, names.index("left_ankle")] - rebuilt[:, names.index("left_knee")]
+    assert np.allclose(np.hypot(lead[:, 0], lead[:, 2]), np.abs(fore), atol=0.01)   # the lead, full length
+    side_on = world.copy()
+    side_on[:, [names.index("left_shoulder"), names.index("right_shoulder")], 0] = 0.0
+    assert np.degrees(oblique_angle(side_on, model, names, fps)).max() < 1.0
+
+
+def test_one_frame_spikes_are_removed_and_a_smooth_path_kept():
+    t = np.arange(90) / 30.0
+    path = np.stack([0.3 * np.sin(2 * np.pi * t), 0.1 * np.cos(2 * np.pi * t)], axis=1)
+    spiked = path.copy()
+    spiked[[20, 51], 0] += 0.4
+    cleaned = remove_spikes(spiked, 30.0)
+    assert np.abs(cleaned[[20, 51]] - path[[20, 51]]).max() < 0.05   # the running median stands in
+    untouched = np.ones(len(t), bool)
+    untouched[[20, 51]] = False
+    assert np.array_equal(cleaned[untouched], path[untouched])
+    assert np.array_equal(remove_spikes(path, 30.0), path)
 
 
 def test_a_half_turn_is_found_once_with_its_time():
@@ -214,11 +296,11 @@ def test_rendered_walk_is_captured_like_the_walk_that_drew_it(tmp_path):
                            width=640, height=360)
     result = capture_video(rendered.video, height=rendered.height_m, avatar=tmp_path / "avatar.json", preview=None)
     found = compare(result.motions, rendered.truth)
-    assert found.n_cycles >= 1   # recall is reported by bench/capture.py (docs/capture.md)
+    assert found.n_cycles >= found.n_cycles_truth // 2   # 7 of 9 here; recall over the set: bench/capture.py
     assert found.cycle_error <= 0.05
-    # stride is not asserted: on a fresh-clone CI run the same case measured 66 % off once (7 % elsewhere);
-    # the stride error is reported by bench/capture.py and left open in issue 12
-    assert np.isfinite(found.stride_error)
+    # 2.5 % here (the first rebuild: 40 %, its forwards sign flipping for a few frames with the panning
+    # camera); the 10 % goal is checked over the full set by bench/capture.py, this bound catches a relapse
+    assert found.stride_error <= 0.15
     assert found.knee_rms_deg <= 12 and found.hip_rms_deg <= 12
     for name, true in colours.items():
         assert delta_e(getattr(result.avatar.attributes, name), true) <= 12, name
