@@ -75,15 +75,34 @@ class Camera:
         return (points - np.asarray(self.position)) @ self.rotation().T
 
 
+def _walk_axis(pelvis_path: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(forward, centre) of a walk's pelvis path (F, 3, finite) on the floor: ``forward`` the unit principal direction
+    of the path, pointed the way the last pass goes (from the point farthest from the end toward the end),
+    ``centre`` the middle of the path's extent along it. For a straight walk that is start → end and the
+    midpoint; for a walk there and back (Andersson's semicircle, a corridor) start and end nearly coincide
+    and say nothing about the direction, while the principal axis still runs along the passes."""
+    path = pelvis_path[:, [0, 2]]
+    mean = path.mean(axis=0)
+    _, _, axes = np.linalg.svd(path - mean, full_matrices=False)
+    axis = axes[0]
+    last_pass = path[-1] - path[np.argmax(np.linalg.norm(path - path[-1], axis=1))]
+    if last_pass @ axis < 0:
+        axis = -axis
+    along = (path - mean) @ axis
+    centre = mean + axis * (along.min() + along.max()) / 2
+    return np.array([axis[0], 0.0, axis[1]]), np.array([centre[0], 0.0, centre[1]])
+
+
 def camera_preset(name: str, pelvis_path: np.ndarray) -> Camera:
-    """A camera for a walk whose pelvis follows ``pelvis_path`` (F, 3): ``front`` (the walker comes toward
-    the sensor and stops 1 m short of it, as in the UCalgary recordings), ``side`` (4 m to the walker's
-    left, the walk crossing the view) or ``oblique`` (the walker approaches at 45°, ending 1.7 m from the sensor)."""
-    start, end = pelvis_path[0], pelvis_path[-1]
-    middle = (start + end) / 2
-    forward = end - start
-    forward[1] = 0.0
-    forward = forward / max(np.linalg.norm(forward), 1e-9)
+    """A camera for a walk whose pelvis follows ``pelvis_path`` (F, 3), placed by the path's principal
+    direction (:func:`_walk_axis`): ``front`` (the walker comes toward the sensor and stops 1 m short of it,
+    as in the UCalgary recordings), ``side`` (4 m to the walker's left of the middle of the path, the passes
+    crossing the view) or ``oblique`` (the walker approaches at 45°, ending 1.7 m from the sensor)."""
+    known = pelvis_path[np.isfinite(pelvis_path).all(axis=1)]
+    if len(known) < 2:
+        raise GaitwebError("camera preset: the walk's pelvis path has fewer than two known frames")
+    forward, middle = _walk_axis(known)
+    end = known[-1].copy()
     left = np.cross([0.0, 1.0, 0.0], forward)
     lens_height = 0.8
     if name == "front":

@@ -12,7 +12,7 @@ import pytest
 from motion.cycles import recording_cycles
 from motion.formats.kinect import read_kinect
 from motion.io import load, load_segments
-from motion.noise import kinect_capture, write_capture
+from motion.noise import camera_preset, kinect_capture, write_capture
 
 CMU = ("mocap/cmu_mb_bvh_01-09/*.bvh", "mocap/cmu_bvh_misc/*.bvh")
 
@@ -57,3 +57,37 @@ def test_capture_bone_lengths_vary_like_a_real_sensors(shared_data):
         foot = sk.canonical[f"{side}_toe"]
         length = np.linalg.norm(capture.positions[:, foot] - capture.positions[:, sk.parents[foot]], axis=1)
         assert 1.4826 * np.median(np.abs(length - np.median(length))) < 0.03
+
+
+def test_walks_there_and_back_seen_from_the_side_read_back_with_cycles(shared_data, tmp_path):
+    """Andersson's Kinect v1 people walk a semicircle there and back, so a walk starts and ends at one place:
+    the side camera is placed by the path's principal direction, beside the middle of the passes, not by the
+    (meaningless) start → end line that left the legs out of view for most of the walk (8 of 16 captures
+    then read back without a single cycle). The cycles read back are the walk's: their median duration is
+    within 25 % of the recorded walk's (all but Person005/2, whose capture gives three 0.6–0.8 s strides
+    where the recording's are 1.2 s)."""
+    walks = sorted((shared_data / "kinect/andersson_kinectgait").glob("Person00*/*.txt"))
+    assert len(walks) == 16
+    off = []
+    for path in walks:
+        capture = kinect_capture(load(path), seed=0, camera="side")
+        out = tmp_path / f"{path.parent.name}_{path.stem}.csv"
+        write_capture(capture, out)
+        recording = recording_cycles(load_segments(out))
+        assert recording.count("left") >= 1 and recording.count("right") >= 1, \
+            f"{path.parent.name}/{path.name}: {recording.count()} cycles read back ({'; '.join(recording.notes)})"
+        recorded = recording_cycles(load_segments(path))
+        ratio = np.median([c.duration_s for s in recording.segments for c in s.cycles()]) / \
+            np.median([c.duration_s for s in recorded.segments for c in s.cycles()])
+        if abs(ratio - 1) > 0.25:
+            off.append(f"{path.parent.name}/{path.name} ({ratio:.2f} of the recorded cycle)")
+    assert len(off) <= 1, off
+
+
+def test_the_side_camera_stands_beside_the_middle_of_a_walk_there_and_back():
+    """A walk 6 m along +X and back: the sensor stands 4 m off the X axis at x = 3, looking across it."""
+    there = np.linspace(0.0, 6.0, 60)
+    path = np.column_stack([np.concatenate([there, there[::-1]]), np.full(120, 0.9), np.zeros(120)])
+    camera = camera_preset("side", path)
+    assert camera.position[0] == pytest.approx(3.0) and abs(camera.position[2]) == pytest.approx(4.0)
+    assert camera.target[0] == pytest.approx(3.0) and camera.target[2] == pytest.approx(0.0)
