@@ -20,7 +20,12 @@ walking in place) and ``u`` = +Y, a segment vector ``v`` is projected on the sag
 distal end swings forward, larger when it swings back. Only world joint positions are used, so rotational
 motions and position-only sensor data give the same numbers for the same movement.
 
-A walk's descriptor is the mean over its cycles (circular mean for the phases). The fits sample each
+A walk's descriptor is the mean over its cycles (circular mean for the phases). A walk that shows no complete
+left-foot cycle (a clip of about one stride) can still be described from its right-foot cycles, which hold a
+full stride each: :func:`describe_on_left_clock` keeps the left and right roles, moves every phase to the left
+foot's clock (t = 0 at the left toe-off inside the cycle) and rolls the quarters by half a cycle, so the
+numbers are those of a left-foot cycle over the same stride (exact for the fits of a periodic stride; the
+quarters are whole quarters, which assumes the left toe-off near mid-cycle, as in a symmetric walk). The fits sample each
 cycle at ``SAMPLES_PER_CYCLE`` uniform phases (linear interpolation between frames, so sub-frame cycle
 boundaries count) and solve one linear least-squares problem on [sin, cos, 1] for all cycles at once.
 """
@@ -34,6 +39,7 @@ from typing import Protocol
 import numpy as np
 from scipy.stats import circmean
 
+from motion.cycles import TOE_OFF
 from motion.errors import NotEnoughDataError
 from motion.motion import Motion
 
@@ -130,6 +136,37 @@ def describe_cycles(motion: Motion, *, cycles: Sequence[CycleLike] | None = None
     speed_mean = np.where(masks[None], speed, 0.0).sum(axis=2) / counts
     speed_std = np.sqrt(np.where(masks[None], (speed - speed_mean[..., None]) ** 2, 0.0).sum(axis=2) / counts)
     return np.column_stack([*fits, hands, speed_mean, speed_std])
+
+
+def left_clock_phase(cycle: CycleLike) -> float:
+    """Phase (0..1) of the first left toe-off within a right-foot cycle (its ``events``, as
+    ``motion.cycles.GaitCycle`` holds them); 0.5 when it holds none."""
+    span = cycle.end_frame - cycle.start_frame
+    for event in getattr(cycle, "events", ()):
+        if event.foot == "left" and event.kind == TOE_OFF and cycle.start_frame < event.frame < cycle.end_frame:
+            return (event.frame - cycle.start_frame) / span
+    return 0.5
+
+
+def to_left_clock(per_cycle: np.ndarray, shifts: np.ndarray, phase_columns: np.ndarray = PHASE_COLUMNS,
+                  quarter_columns: np.ndarray | None = None) -> np.ndarray:
+    """Per-cycle figures (n, k) of right-foot cycles moved to the left foot's clock: each phase advanced by
+    2π × its cycle's ``shifts`` (the left toe-off's phase in it, :func:`left_clock_phase`) and the per-quarter
+    figures (``quarter_columns``, groups of ``QUARTERS``; default the descriptor's 12) rolled by half a cycle."""
+    out = np.array(per_cycle, dtype=np.float64, copy=True)
+    out[:, phase_columns] = wrap_angle(out[:, phase_columns] + 2 * np.pi * np.asarray(shifts)[:, None])
+    quarters = np.arange(3 * len(ANGLES), len(DESCRIPTOR_NAMES)) if quarter_columns is None else quarter_columns
+    grouped = out[:, quarters].reshape(len(out), -1, QUARTERS)
+    out[:, quarters] = np.roll(grouped, QUARTERS // 2, axis=2).reshape(len(out), -1)
+    return out
+
+
+def describe_on_left_clock(motion: Motion, cycles: Sequence[CycleLike]) -> np.ndarray:
+    """Per-cycle descriptors (n, 24) of right-foot ``cycles`` (with their events) on the left foot's clock
+    (see the module notes): for walks without a complete left-foot cycle."""
+    cycles = [c for c in cycles if c.foot == "right"]
+    per_cycle = describe_cycles(motion, cycles=cycles, foot="right")
+    return to_left_clock(per_cycle, np.array([left_clock_phase(c) for c in cycles]))
 
 
 def mean_descriptor(per_cycle: np.ndarray) -> np.ndarray:

@@ -35,6 +35,7 @@ from analysis.descriptor import (
     SimpleCycle,
     describe,
     describe_cycles,
+    describe_on_left_clock,
     mean_descriptor,
     wrap_angle,
 )
@@ -122,14 +123,17 @@ class Timer:
 @dataclass(frozen=True)
 class Query:
     """A described capture: the (filtered) segment with the most cycles and its raw form, the paper's
-    descriptor over the left-foot cycles of every segment, their number, and every usable segment as
-    (filtered motion, cycles of both feet) for the robust estimates of the gaitweb method."""
+    descriptor over the left-foot cycles of every segment (``reference`` "left"; "right" where the capture
+    holds no complete left-foot cycle and its right-foot cycles were described on the left foot's clock,
+    ``analysis.descriptor.describe_on_left_clock``), their number, and every usable segment as (filtered
+    motion, cycles of both feet) for the robust estimates of the gaitweb method."""
 
     capture: Motion
     filtered: Motion
     descriptor: np.ndarray
     n_cycles: int
     segments: tuple[tuple[Motion, tuple[GaitCycle, ...]], ...] = ()
+    reference: str = "left"
 
 
 def _recording(query: Motion | str | os.PathLike) -> list[Motion]:
@@ -140,7 +144,8 @@ def _recording(query: Motion | str | os.PathLike) -> list[Motion]:
 def read_query(query: Motion | str | os.PathLike, timer: Timer | None = None,
                cutoff_hz: float = QUERY_CUTOFF_HZ) -> Query:
     """Load (when given a path) every segment, low-pass filter it, cut it into cycles of both feet and
-    describe the left-foot ones (the paper's descriptor)."""
+    describe the left-foot ones (the paper's descriptor); a capture with right-foot cycles only (a clip of
+    about one stride) is described from those, on the left foot's clock."""
     timer = timer or Timer()
     with timer.stage("read"):
         raw = _recording(query)
@@ -148,17 +153,20 @@ def read_query(query: Motion | str | os.PathLike, timer: Timer | None = None,
         filtered = [lowpass(m, cutoff_hz=min(cutoff_hz, 0.45 * m.fps)) for m in raw]
     with timer.stage("cycles"):
         found = [tuple(cycles(f)) for f in filtered]
-    lefts = [[SimpleCycle(c.foot, c.start_frame, c.end_frame) for c in cs if c.foot == "left"] for cs in found]
-    if not any(lefts):
+    reference = "left" if any(c.foot == "left" for cs in found for c in cs) else "right"
+    chosen = [[c for c in cs if c.foot == reference] for cs in found]
+    if not any(chosen):
         source = raw[0].source or "query"
-        raise NotEnoughDataError(f"{source}: no complete left-foot gait cycle in the capture"
+        raise NotEnoughDataError(f"{source}: no complete gait cycle of either foot in the capture"
                                  + (f" ({len(raw)} segments)" if len(raw) > 1 else ""))
     with timer.stage("descriptor"):
-        descriptor = mean_descriptor(np.vstack([describe_cycles(f, cycles=left) for f, left in
-                                                zip(filtered, lefts, strict=True) if left]))
+        per_cycle = [describe_cycles(f, cycles=[SimpleCycle(c.foot, c.start_frame, c.end_frame) for c in cs])
+                     if reference == "left" else describe_on_left_clock(f, cs)
+                     for f, cs in zip(filtered, chosen, strict=True) if cs]
+        descriptor = mean_descriptor(np.vstack(per_cycle))
     best = int(np.argmax([len(cs) for cs in found]))
     segments = tuple((f, cs) for f, cs in zip(filtered, found, strict=True) if cs)
-    return Query(raw[best], filtered[best], descriptor, sum(map(len, lefts)), segments)
+    return Query(raw[best], filtered[best], descriptor, sum(map(len, chosen)), segments, reference)
 
 
 @dataclass(frozen=True)
@@ -487,7 +495,8 @@ def synthesize(query: Motion | str | os.PathLike, database: GaitDatabase, model:
     report = {
         "method": method,
         "query": {"source": q.capture.source, "frames": q.capture.n_frames, "fps": q.capture.fps,
-                  "cycles": q.n_cycles, "segments": len(q.segments), "warnings": list(q.capture.warnings),
+                  "cycles": q.n_cycles, "cycles_foot": q.reference, "segments": len(q.segments),
+                  "warnings": list(q.capture.warnings),
                   "descriptor": q.descriptor.tolist()},
         "mode": chosen.mode,
         "fallback_used": chosen.mode == "fallback_nearest",

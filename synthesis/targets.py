@@ -20,14 +20,14 @@ import numpy as np
 from analysis.descriptor import (
     DESCRIPTOR_NAMES,
     PHASE_COLUMNS,
-    QUARTERS,
     CycleLike,
     describe_cycles,
+    left_clock_phase,
+    to_left_clock,
     wrap_angle,
 )
 from analysis.robust import leg_length
 from motion import Motion
-from motion.cycles import TOE_OFF
 
 from .figures import FIGURE_NAMES, FIGURE_PHASES, motion_figures
 
@@ -85,15 +85,6 @@ class GaitTargets:
         return name not in self.unreliable
 
 
-def _left_clock_phase(cycle: CycleLike) -> float:
-    """Phase (0..1) of the first left toe-off within a right-foot cycle; 0.5 when it holds none."""
-    span = cycle.end_frame - cycle.start_frame
-    for event in getattr(cycle, "events", ()):
-        if event.foot == "left" and event.kind == TOE_OFF and cycle.start_frame < event.frame < cycle.end_frame:
-            return (event.frame - cycle.start_frame) / span
-    return 0.5
-
-
 def per_cycle_figures(motion: Motion, cycles: Sequence[CycleLike], leg_m: float) -> np.ndarray:
     """Paper descriptors and the extra figures (n, 24 + 8) of every cycle of both feet, all on the left
     foot's clock."""
@@ -105,10 +96,7 @@ def per_cycle_figures(motion: Motion, cycles: Sequence[CycleLike], leg_m: float)
         x = np.column_stack([describe_cycles(motion, cycles=side_cycles, foot=side),
                              motion_figures(motion, side_cycles, leg_m)])
         if side == "right":
-            shift = np.array([_left_clock_phase(c) for c in side_cycles])
-            x[:, ALL_PHASES] = wrap_angle(x[:, ALL_PHASES] + 2 * np.pi * shift[:, None])
-            quarters = x[:, QUARTER_COLUMNS].reshape(len(x), -1, QUARTERS)
-            x[:, QUARTER_COLUMNS] = np.roll(quarters, QUARTERS // 2, axis=2).reshape(len(x), -1)
+            x = to_left_clock(x, np.array([left_clock_phase(c) for c in side_cycles]), ALL_PHASES, QUARTER_COLUMNS)
         rows.append(x)
     return np.vstack(rows)
 

@@ -17,12 +17,15 @@ from analysis.descriptor import (
     SimpleCycle,
     describe,
     describe_cycles,
+    describe_on_left_clock,
     fit_sinusoids,
     mean_descriptor,
     sinusoid,
     wrap_angle,
 )
 from analysis.robust import ROBUST_NAMES, RepeatabilityWeighting, robust_cycles, robust_features
+from motion.cycles import cycles
+from motion.filters import lowpass
 from motion.io import load, save_bvh
 from motion.motion import Motion
 from motion.noise import kinect_capture
@@ -170,6 +173,37 @@ def test_no_cycle_is_a_clear_error():
     walk = synthetic_walk(duration_s=0.8)
     with pytest.raises(DescriptorError, match="synthetic walk: no complete left-foot gait cycle"):
         describe(walk, cycles=left_cycles(walk))
+
+
+def _left_and_right_on_left_clock(motion: Motion) -> tuple[np.ndarray, np.ndarray]:
+    filtered = lowpass(motion, cutoff_hz=6.0)
+    found = cycles(filtered)
+    assert {c.foot for c in found} == {"left", "right"}
+    left = mean_descriptor(describe_cycles(filtered, cycles=[c for c in found if c.foot == "left"]))
+    return left, mean_descriptor(describe_on_left_clock(filtered, found))
+
+
+@pytest.mark.parametrize("walk", ["walker", "mocap/cmu_bvh_misc/16_15.bvh", "mocap/cmu_mb_bvh_01-09/08_04.bvh"])
+def test_right_foot_cycles_on_the_left_clock_give_the_left_foot_descriptor(shared_data, walk):
+    """A right-foot cycle holds a full stride: with its phases referenced to the left toe-off inside it and
+    its quarters rolled by half a cycle, it gives the numbers of the left-foot cycles of the same walk
+    (its own clock is half a cycle off: every phase about π away)."""
+    motion = generate_walker(3, duration_s=6.0) if walk == "walker" else load(shared_data / walk)
+    left, right = _left_and_right_on_left_clock(motion)
+    phase = np.abs(wrap_angle(right[PHASE_COLUMNS] - left[PHASE_COLUMNS]))
+    assert phase.max() < 0.1, dict(zip(np.array(DESCRIPTOR_NAMES)[PHASE_COLUMNS], phase.round(3), strict=True))
+    others = np.setdiff1d(np.arange(len(DESCRIPTOR_NAMES)), PHASE_COLUMNS)
+    np.testing.assert_allclose(right[others], left[others], atol=0.03)
+
+
+def test_a_real_kinect_walk_gives_its_hip_phases_on_the_left_clock(shared_data):
+    """UCalgary sub10 (Kinect v2, both feet's cycles): the hips' phases from the right-foot cycles on the left
+    clock agree with the left-foot cycles' within 0.15 rad (a frame at 30 Hz is 0.17 rad of a cycle)."""
+    left, right = _left_and_right_on_left_clock(
+        load(shared_data / "kinect/ucalgary_btlabs/sub10/Run1/subject10_Seq_1_Gen_M_GeometricPositions_N.csv"))
+    for angle in ("left_hip", "right_hip"):
+        k = _column(f"{angle}_phase")
+        assert abs(wrap_angle(right[k] - left[k])) < 0.15, angle
 
 
 def test_missing_joints_named():
