@@ -7,8 +7,9 @@ head joint at the head's centre), and adds the sensor's errors:
 * jitter: temporally correlated noise (first-order autoregressive, correlation time ``jitter_tau_s``) with
   standard deviation ``jitter_m``, 1.5 × larger on the distal joints and, in camera space, along depth;
 * inferred joints (tracking state 1): episodes on distal joints with 3 × the jitter and a bias that holds
-  for the episode, as when the sensor guesses an occluded hand or foot; with a camera, also every limb
-  joint hidden behind the torso (the far arm and leg in a side view);
+  for the episode, as when the sensor guesses an occluded hand or foot; an episode carries down its limb
+  (a guessed ankle guesses the foot too) and the guessed part moves as one piece, its bone lengths kept;
+  with a camera, also every limb joint hidden behind the torso (the far arm and leg in a side view);
 * dropouts (state 0): episodes where a joint is not tracked and its position is frozen (``dropout="freeze"``,
   as exports usually write it) or missing (``dropout="nan"``);
 * with a ``camera``: positions in the sensor's camera space (+X to the sensor's left, +Y up, +Z out of the
@@ -234,12 +235,14 @@ def kinect_capture(motion: Motion, *, seed: int = 0, jitter_m: float = 0.02, dro
     tracking = np.full((frames, joints), TRACKED, dtype=np.int8)
     # inferred episodes: distal joints (and knees/elbows at a third of the rate) with a bias held per episode
     weight = np.where(distal, 1.0, np.where([("Knee" in n or "Elbow" in n) for n in names], 1 / 3, 0.0))
-    inferred = _episodes(rng, (frames, joints), weight * model.inferred_rate / fps, model.inferred_mean_s * fps)
+    episodes = _episodes(rng, (frames, joints), weight * model.inferred_rate / fps, model.inferred_mean_s * fps)
+    inferred = _down_the_limbs(episodes, parents, names)
     if camera is not None:
         inferred |= _occluded(points, names)
     bias = rng.normal(0.0, model.inferred_bias_m, (joints, 3))
-    extra = 2.0 * model.jitter_m * _correlated_noise(rng, points.shape, fps, model.jitter_tau_s)
-    points = np.where(inferred[..., None], points + bias[None] + extra, points)
+    extra = 2.0 * model.jitter_m * _along_chain(_correlated_noise(rng, points.shape, fps, model.jitter_tau_s),
+                                                parents, model.chain_correlation)
+    points = np.where(inferred[..., None], points + _chain_offsets(bias, inferred, parents, names) + extra, points)
     tracking[inferred] = INFERRED
     lost = _episodes(rng, (frames, joints), np.where(distal, 1.0, 0.3) * model.dropout_rate / fps,
                      model.dropout_mean_s * fps)
@@ -294,6 +297,32 @@ def _along_chain(noise: np.ndarray, parents: list[int], correlation: float) -> n
     for j, parent in enumerate(parents):   # parents come first in KINECT_V2_JOINTS: 25 joints, not frames
         if parent >= 0:
             out[:, j] = correlation * out[:, parent] + own * noise[:, j]
+    return out
+
+
+def _limb_children(parents: list[int], names: list[str]) -> list[tuple[int, int]]:
+    """(joint, parent) pairs of the limbs below a knee or an elbow, parents first (``KINECT_V2_JOINTS`` order)."""
+    limb = [not n.startswith(("Spine", "Neck", "Head", "Hip", "Shoulder")) for n in names]
+    return [(j, p) for j, p in enumerate(parents) if p >= 0 and limb[j] and limb[p]]
+
+
+def _down_the_limbs(episodes: np.ndarray, parents: list[int], names: list[str]) -> np.ndarray:
+    """Inferred episodes (F, J) carried down each limb: a sensor that guesses an ankle (elbow) guesses the
+    foot (forearm and hand) hanging from it too, as real Kinect exports mark them."""
+    out = episodes.copy()
+    for j, parent in _limb_children(parents, names):     # 25 joints, parents first: not a per-frame loop
+        out[:, j] |= out[:, parent]
+    return out
+
+
+def _chain_offsets(bias: np.ndarray, inferred: np.ndarray, parents: list[int], names: list[str]) -> np.ndarray:
+    """Biases (F, J, 3) of inferred joints: a joint inferred with its parent takes the parent's, so a guessed
+    limb is shifted as one piece and keeps its bone lengths (an ankle biased alone stretched the 9–14 cm
+    ankle → foot bone by up to 14 cm, which the reader rightly cuts); any other inferred joint its own."""
+    out = np.where(inferred[..., None], bias[None], 0.0)
+    for j, parent in _limb_children(parents, names):     # 25 joints, parents first: not a per-frame loop
+        both = (inferred[:, j] & inferred[:, parent])[:, None]
+        out[:, j] = np.where(both, out[:, parent], out[:, j])
     return out
 
 

@@ -91,3 +91,31 @@ def test_the_side_camera_stands_beside_the_middle_of_a_walk_there_and_back():
     camera = camera_preset("side", path)
     assert camera.position[0] == pytest.approx(3.0) and abs(camera.position[2]) == pytest.approx(4.0)
     assert camera.target[0] == pytest.approx(3.0) and camera.target[2] == pytest.approx(0.0)
+
+
+def test_a_guessed_limb_moves_as_one_piece(shared_data):
+    """An inferred ankle carries its foot with it (a sensor guessing an occluded ankle guesses the foot too) and
+    the guessed piece is shifted as a whole, so the ankle → foot bone keeps its length: biased alone, the
+    ankle stretched that 9–14 cm bone by up to 14 cm and the reader cut the leg (UCalgary sub6 below)."""
+    walk = load(shared_data / "mocap/cmu_mb_bvh_01-09/05_01.bvh")
+    capture = kinect_capture(walk, seed=3, jitter_m=0.0, dropout_rate=0.0, inferred_rate=2.0)
+    clean = kinect_capture(walk, seed=3, jitter_m=0.0, dropout_rate=0.0, inferred_rate=0.0)
+    names = capture.skeleton.names
+    for side in ("Left", "Right"):
+        ankle, foot = names.index(f"Ankle{side}"), names.index(f"Foot{side}")
+        guessed = capture.tracking[:, ankle] == 1
+        assert guessed.sum() > 10 and (capture.tracking[guessed, foot] == 1).all()
+        bone = np.linalg.norm(capture.positions[:, foot] - capture.positions[:, ankle], axis=1)
+        true = np.linalg.norm(clean.positions[:, foot] - clean.positions[:, ankle], axis=1)
+        assert np.abs(bone - true)[guessed].max() < 1e-9
+        assert np.abs(capture.positions[guessed, ankle] - clean.positions[guessed, ankle]).max() > 0.01
+
+
+def test_a_short_kinect_v2_walk_seen_from_the_side_reads_back_in_one_piece(shared_data, tmp_path):
+    """UCalgary sub6 run 1 (2.5 s), seed 17000 as in ``gaitweb evaluate synthesis``: its capture used to be cut
+    in two (0.6 s and 1.7 s, no full stride) at an inferred ankle stretching the foot bone."""
+    path = shared_data / "kinect/ucalgary_btlabs/sub6/Run1/subject6_Seq_1_Gen_M_GeometricPositions_N.csv"
+    out = tmp_path / "sub6.csv"
+    write_capture(kinect_capture(load(path), seed=17000, camera="side"), out)
+    recording = recording_cycles(load_segments(out))
+    assert len(recording.segments) == 1 and recording.count() >= 2, recording.notes
