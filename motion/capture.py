@@ -44,7 +44,7 @@ from scipy.interpolate import interp1d
 from scipy.ndimage import uniform_filter1d
 
 from .errors import GaitwebError, MotionFormatError
-from .filters import fill_gaps, true_runs
+from .filters import fill_gaps, gap_frames, true_runs
 from .frames import WALKING_SPEED, body_facing, to_walker_frame
 from .motion import INFERRED, NOT_TRACKED, TRACKED, Motion
 from .names import CANONICAL_JOINTS, canonical_name, normalize
@@ -623,7 +623,7 @@ def blank_leg_dropout(motion: Motion, *, max_inferred_s: float, leg_bone_toleran
     positions[legs] = np.nan
     tracking[legs] = NOT_TRACKED
     notes, flags = [], []
-    long_runs = [(a, b) for a, b in true_runs(legs_bad) if (b - a) / fps > max_gap_s]
+    long_runs = [(a, b) for a, b in true_runs(legs_bad) if b - a > gap_frames(max_gap_s, fps)]
     if long_runs:
         flags.append("legs_out_of_view")
         names = sorted({motion.skeleton.names[j] for j in np.flatnonzero(legs.any(axis=0))})
@@ -641,12 +641,13 @@ def cut_bad_stretches(motion: Motion, *, max_gap_s: float, min_segment_s: float)
     meta = dict(motion.meta)
     foreign, legs_bad = meta.pop("foreign", np.zeros(F, bool)), meta.pop("legs_bad", np.zeros(F, bool))
     bad = foreign.copy()
+    max_frames = gap_frames(max_gap_s, fps)      # the same count the gap filling and the cycle search use
     for a, b in true_runs(legs_bad):
-        if (b - a) / fps > max_gap_s or a == 0 or b == F:
+        if b - a > max_frames or a == 0 or b == F:
             bad[a:b] = True
     joined: list[tuple[int, int]] = []
     for a, b in true_runs(~bad):
-        if joined and (a - joined[-1][1]) / fps <= max_gap_s and not foreign[joined[-1][1]:a].all():
+        if joined and a - joined[-1][1] <= max_frames and not foreign[joined[-1][1]:a].all():
             joined[-1] = (joined[-1][0], b)
         else:
             joined.append((a, b))

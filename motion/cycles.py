@@ -30,6 +30,7 @@ from scipy.signal import butter, find_peaks, sosfiltfilt
 from scipy.spatial.transform import Rotation
 
 from .errors import GaitwebError, MissingJointsError, NotEnoughDataError
+from .filters import gap_frames
 from .motion import NOT_TRACKED, Motion
 
 HEEL_STRIKE, TOE_OFF = "heel_strike", "toe_off"
@@ -205,7 +206,7 @@ def _signals(motion: Motion, cutoff_hz: float) -> _Signals:
     pos = motion.world_positions()
     pelvis_joints = _pelvis_index(motion)
     feet = {foot: _joint_index(motion, foot) for foot in FEET}
-    max_gap = int(round(MAX_GAP_S * fps))
+    max_gap = gap_frames(MAX_GAP_S, fps)
     pelvis_ok = _usable(motion, pelvis_joints)
     if not pelvis_ok.any():
         raise NotEnoughDataError(f"{motion.source or 'motion'}: the pelvis is never tracked")

@@ -147,6 +147,12 @@ def _fill_array(
     return values, filled, left
 
 
+def gap_frames(max_gap_s: float, fps: float) -> int:
+    """``max_gap_s`` as a whole number of frames at ``fps``, rounded to the nearest: a rate measured from
+    timestamps (29.998 Hz) must not turn 0.2 s into 5 frames here and a 6-frame gap into 0.2001 s there."""
+    return int(np.floor(max_gap_s * fps + 0.5))
+
+
 def fill_gaps(motion: Motion, max_gap_s: float = 0.2) -> Motion:
     """Interpolate (shape-preserving PCHIP through the valid frames) joints that are NaN or not tracked
     over gaps of at most ``max_gap_s`` bounded by valid frames on both sides; filled frames become
@@ -156,7 +162,7 @@ def fill_gaps(motion: Motion, max_gap_s: float = 0.2) -> Motion:
     """
     if max_gap_s < 0:
         raise GaitwebError(f"max_gap_s must be >= 0, got {max_gap_s}")
-    max_frames = int(np.floor(max_gap_s * motion.fps + 1e-9))
+    max_frames = gap_frames(max_gap_s, motion.fps)
     meta = _record(motion, f"fill_gaps {max_gap_s:g} s")
     names = motion.skeleton.names
     if motion.positions is not None:

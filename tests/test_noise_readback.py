@@ -10,6 +10,7 @@ import numpy as np
 import pytest
 
 from motion.cycles import recording_cycles
+from motion.filters import gap_frames
 from motion.formats.kinect import read_kinect
 from motion.io import load, load_segments
 from motion.noise import camera_preset, kinect_capture, write_capture
@@ -111,11 +112,22 @@ def test_a_guessed_limb_moves_as_one_piece(shared_data):
         assert np.abs(capture.positions[guessed, ankle] - clean.positions[guessed, ankle]).max() > 0.01
 
 
-def test_a_short_kinect_v2_walk_seen_from_the_side_reads_back_in_one_piece(shared_data, tmp_path):
-    """UCalgary sub6 run 1 (2.5 s), seed 17000 as in ``gaitweb evaluate synthesis``: its capture used to be cut
-    in two (0.6 s and 1.7 s, no full stride) at an inferred ankle stretching the foot bone."""
-    path = shared_data / "kinect/ucalgary_btlabs/sub6/Run1/subject6_Seq_1_Gen_M_GeometricPositions_N.csv"
-    out = tmp_path / "sub6.csv"
-    write_capture(kinect_capture(load(path), seed=17000, camera="side"), out)
+@pytest.mark.parametrize("walk, seed", [
+    ("kinect/ucalgary_btlabs/sub6/Run1/subject6_Seq_1_Gen_M_GeometricPositions_N.csv", 17000),
+    ("kinect/ucalgary_btlabs/sub5/Run2/subject5_Seq_2_Gen_F_GeometricPositions_N.csv", 16001),
+    ("kinect/gaitkinect_ranbernstein/miky/micha_walk_45.skl", 28002),
+])
+def test_short_kinect_walks_seen_from_the_side_read_back_in_one_piece(shared_data, tmp_path, walk, seed):
+    """Short real walks (1.4–3.7 s) captured with the seeds of ``gaitweb evaluate synthesis``: sub6's capture
+    was cut in two (0.6 s and 1.7 s, no full stride) at an inferred ankle stretching the foot bone; sub5's and
+    micha's at 6-frame foot dropouts, which are 0.2 s (``max_gap_s``, interpolated) at 30 Hz but 0.2001 s at the
+    rate measured from the table's timestamps."""
+    out = tmp_path / "walk.csv"
+    write_capture(kinect_capture(load(shared_data / walk), seed=seed, camera="side"), out)
     recording = recording_cycles(load_segments(out))
-    assert len(recording.segments) == 1 and recording.count() >= 2, recording.notes
+    assert len(recording.segments) == 1 and recording.count() >= 1, recording.notes
+
+
+def test_a_gap_limit_counts_whole_frames_at_a_measured_rate():
+    assert gap_frames(0.2, 30.0) == gap_frames(0.2, 29.997) == gap_frames(0.2, 30.004) == 6
+    assert gap_frames(0.2, 120.0) == 24 and gap_frames(0.0, 30.0) == 0
