@@ -145,7 +145,8 @@ def read_query(query: Motion | str | os.PathLike, timer: Timer | None = None,
                cutoff_hz: float = QUERY_CUTOFF_HZ) -> Query:
     """Load (when given a path) every segment, low-pass filter it, cut it into cycles of both feet and
     describe the left-foot ones (the paper's descriptor); a capture with right-foot cycles only (a clip of
-    about one stride) is described from those, on the left foot's clock."""
+    about one stride) is described from those, on the left foot's clock. Cycles during which a joint of the
+    descriptor is unknown (a wrist gap at a clip's end) are left out of it, never averaged in as NaN."""
     timer = timer or Timer()
     with timer.stage("read"):
         raw = _recording(query)
@@ -160,13 +161,18 @@ def read_query(query: Motion | str | os.PathLike, timer: Timer | None = None,
         raise NotEnoughDataError(f"{source}: no complete gait cycle of either foot in the capture"
                                  + (f" ({len(raw)} segments)" if len(raw) > 1 else ""))
     with timer.stage("descriptor"):
-        per_cycle = [describe_cycles(f, cycles=[SimpleCycle(c.foot, c.start_frame, c.end_frame) for c in cs])
-                     if reference == "left" else describe_on_left_clock(f, cs)
-                     for f, cs in zip(filtered, chosen, strict=True) if cs]
-        descriptor = mean_descriptor(np.vstack(per_cycle))
+        per_cycle = np.vstack([describe_cycles(f, cycles=[SimpleCycle(c.foot, c.start_frame, c.end_frame) for c in cs])
+                               if reference == "left" else describe_on_left_clock(f, cs)
+                               for f, cs in zip(filtered, chosen, strict=True) if cs])
+        seen = np.isfinite(per_cycle).all(axis=1)     # a wrist gap left unfilled at a clip's end: NaN fits
+        if not seen.any():
+            missing = [n for n, ok in zip(DESCRIPTOR_NAMES, np.isfinite(per_cycle).any(axis=0), strict=True) if not ok]
+            raise NotEnoughDataError(f"{raw[0].source or 'query'}: no {reference}-foot cycle in which every joint "
+                                     f"of the descriptor is seen ({', '.join(missing)} unknown)")
+        descriptor = mean_descriptor(per_cycle[seen])
     best = int(np.argmax([len(cs) for cs in found]))
     segments = tuple((f, cs) for f, cs in zip(filtered, found, strict=True) if cs)
-    return Query(raw[best], filtered[best], descriptor, sum(map(len, chosen)), segments, reference)
+    return Query(raw[best], filtered[best], descriptor, int(seen.sum()), segments, reference)
 
 
 @dataclass(frozen=True)

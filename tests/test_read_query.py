@@ -33,3 +33,21 @@ def test_a_clip_without_any_full_stride_is_still_refused():
     walk = generate_walker(3, duration_s=0.9)
     with pytest.raises(NotEnoughDataError, match="no complete gait cycle of either foot"):
         read_query(walk)
+
+
+def test_a_wrist_unseen_at_the_clips_end_leaves_that_cycle_out_not_a_nan_descriptor():
+    """A wrist gap at a clip's end is not interpolated (nothing bounds it); the cycles it overlaps cannot fit the
+    forearm, so they are left out of the descriptor rather than making it NaN."""
+    from motion.noise import kinect_capture
+
+    capture = kinect_capture(generate_walker(3, duration_s=6.0), seed=0, jitter_m=0.0, dropout_rate=0.0,
+                             inferred_rate=0.0)
+    whole = read_query(capture)
+    positions = capture.positions.copy()
+    positions[-int(1.5 * capture.fps):, capture.skeleton.names.index("WristLeft")] = np.nan
+    query = read_query(capture.copy(positions=positions))
+    assert np.isfinite(query.descriptor).all()
+    assert 1 <= query.n_cycles < whole.n_cycles
+    positions[:, capture.skeleton.names.index("WristLeft")] = np.nan
+    with pytest.raises(NotEnoughDataError, match="left_forearm_amplitude"):
+        read_query(capture.copy(positions=positions))
