@@ -363,8 +363,8 @@ def test_gaitweb_output_is_nearer_the_persons_other_walk(shared_data, shared_wal
 
 
 @pytest.mark.xfail(strict=True, reason=("known regression after the day's merges: with the skeleton-correlated "
-                                        "Kinect noise the read-back S07 capture's output is 2.75 from the other walk, "
-                                        "the paper's 2.12; open in issue 11"))
+                                        "Kinect noise the read-back S07 capture's output is 2.68 from the other walk, "
+                                        "the paper's 2.10, the nearest walk 1.39 (kread branch); open in issue 11"))
 def test_gaitweb_output_from_a_kinect_file_read_back(shared_data, shared_walks, tmp_path):
     """CMU S07 seen through the Kinect noise model from the side, written as the sensor's CSV and read back."""
     from synthesis.evaluate import kinect_like_query
