@@ -27,6 +27,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from .errors import GaitwebError, MissingJointsError, NotEnoughDataError
+from .filters import gap_frames
 from .motion import NOT_TRACKED, Motion
 from .signal import butter2_lowpass_filtfilt, find_peaks, moving_average
 
@@ -202,7 +203,7 @@ def _signals(motion: Motion, cutoff_hz: float) -> _Signals:
     pos = motion.world_positions()
     pelvis_joints = _pelvis_index(motion)
     feet = {foot: _joint_index(motion, foot) for foot in FEET}
-    max_gap = int(round(MAX_GAP_S * fps))
+    max_gap = gap_frames(MAX_GAP_S, fps)
     pelvis_ok = _usable(motion, pelvis_joints)
     if not pelvis_ok.any():
         raise NotEnoughDataError(f"{motion.source or 'motion'}: the pelvis is never tracked")
