@@ -8,7 +8,7 @@ from scipy.spatial.transform import Rotation
 
 from .errors import GaitwebError
 from .motion import Motion
-from .quaternions import normalize_quaternions
+from .quaternions import cross, normalize_quaternions
 
 MIN_REACH = 0.02  # m: targets nearer the hip than this are pushed out to it (the leg cannot fold flat)
 
@@ -44,11 +44,11 @@ def two_bone_ik(motion: Motion, hip: int, knee: int, ankle: int, targets: np.nda
     ac_ab_0, ba_bc_0, ac_at_0 = _angle(u_ac, u_ab), _angle(-u_ab, -u_cb), _angle(u_ac, u_at)
     ac_ab_1 = np.arccos(np.clip((l_cb ** 2 - l_ab ** 2 - l_at ** 2) / (-2 * l_ab * l_at), -1, 1))
     ba_bc_1 = np.arccos(np.clip((l_at ** 2 - l_ab ** 2 - l_cb ** 2) / (-2 * l_ab * l_cb), -1, 1))
-    axis0, n0 = _unit(np.cross(u_ac, u_ab))
+    axis0, n0 = _unit(cross(u_ac, u_ab))
     straight = n0 < 1e-6
     fallback = np.broadcast_to([-1.0, 0.0, 0.0], axis0.shape) if straight_axis is None else straight_axis
     axis0[straight] = _unit(fallback)[0][straight]
-    axis1, n1 = _unit(np.cross(u_ac, u_at))
+    axis1, n1 = _unit(cross(u_ac, u_at))
     axis1[n1 < 1e-12] = axis0[n1 < 1e-12]
     r0 = Rotation.from_rotvec(axis0 * (ac_ab_1 - ac_ab_0)[:, None])
     r1 = Rotation.from_rotvec(axis0 * (ba_bc_1 - ba_bc_0)[:, None])

@@ -124,10 +124,10 @@ class Motion:
         pos = np.empty_like(t)
         glob[:, 0] = local[:, 0]
         pos[:, 0] = t[:, 0]
-        for j in range(1, self.skeleton.n_joints):
-            p = parents[j]
-            glob[:, j] = glob[:, p] @ local[:, j]
-            pos[:, j] = pos[:, p] + np.einsum("fab,fb->fa", glob[:, p], t[:, j])
+        for level in self.skeleton.levels:
+            g = glob[:, parents[level]]
+            glob[:, level] = g @ local[:, level]
+            pos[:, level] = pos[:, parents[level]] + (g @ t[:, level, :, None])[..., 0]
         glob.flags.writeable = False  # cached: a caller that wrote into them would corrupt every later read
         pos.flags.writeable = False
         return glob, pos

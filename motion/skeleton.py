@@ -101,6 +101,12 @@ class Skeleton:
         return d
 
     @cached_property
+    def levels(self) -> list[np.ndarray]:
+        """Joints grouped by depth below the root (depth 1, 2, …), so forward kinematics takes one
+        vectorized step per level instead of one per joint."""
+        return [np.flatnonzero(self.depth == d) for d in range(1, int(self.depth.max(initial=0)) + 1)]
+
+    @cached_property
     def children(self) -> list[list[int]]:
         kids: list[list[int]] = [[] for _ in self.names]
         for j, p in enumerate(self.parents):

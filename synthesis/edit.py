@@ -32,7 +32,7 @@ import numpy as np
 
 from analysis.descriptor import ANGLES, fit_sinusoids, sinusoid, wrap_angle
 from motion import Skeleton
-from motion.quaternions import quat_conjugate, quat_multiply
+from motion.quaternions import quat_apply, quat_conjugate, quat_multiply
 
 from .cycle import PhaseCycle
 from .targets import ALL_NAMES, GaitTargets
@@ -89,12 +89,6 @@ def _segments(skeleton: Skeleton) -> dict[str, tuple[int, int]]:
     return out
 
 
-def _levels(skeleton: Skeleton) -> list[np.ndarray]:
-    """Joints grouped by depth below the root, so forward kinematics takes one step per level."""
-    depth = skeleton.depth
-    return [np.flatnonzero(depth == d) for d in range(1, int(depth.max()) + 1)]
-
-
 def _fk(cycle: PhaseCycle) -> tuple[np.ndarray, np.ndarray]:
     """(global joint quaternions (S+1, J, 4), world positions (S+1, J, 3)) of the cycle's samples."""
     sk = cycle.skeleton
@@ -102,13 +96,11 @@ def _fk(cycle: PhaseCycle) -> tuple[np.ndarray, np.ndarray]:
     glob = np.empty_like(local)
     pos = np.empty(local.shape[:2] + (3,))
     glob[:, 0], pos[:, 0] = local[:, 0], cycle.root
-    for level in _levels(sk):
+    for level in sk.levels:
         parent = sk.parents[level]
         g = glob[:, parent]
         glob[:, level] = quat_multiply(g, local[:, level])
-        u, w = g[..., :3], g[..., 3:]
-        t = 2 * np.cross(u, sk.offsets[level])
-        pos[:, level] = pos[:, parent] + sk.offsets[level] + w * t + np.cross(u, t)
+        pos[:, level] = pos[:, parent] + quat_apply(g, sk.offsets[level])
     return glob, pos
 
 

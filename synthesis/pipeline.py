@@ -102,17 +102,20 @@ class DescriptorDistanceModel:
 
 @dataclass
 class Timer:
-    """Wall-clock seconds per named stage."""
+    """Wall-clock and CPU seconds (this process) per named stage; on a busy shared machine the CPU time
+    is the better estimate of the latency on an idle one."""
 
     stages: dict[str, float] = field(default_factory=dict)
+    cpu_stages: dict[str, float] = field(default_factory=dict)
 
     @contextmanager
     def stage(self, name: str):
-        start = time.perf_counter()
+        start, start_cpu = time.perf_counter(), time.process_time()
         try:
             yield
         finally:
             self.stages[name] = self.stages.get(name, 0.0) + time.perf_counter() - start
+            self.cpu_stages[name] = self.cpu_stages.get(name, 0.0) + time.process_time() - start_cpu
 
     @property
     def total(self) -> float:
@@ -503,6 +506,8 @@ def synthesize(query: Motion | str | os.PathLike, database: GaitDatabase, model:
         "proportions": proportions,
         "output": str(output) if output is not None else None,
         "timings_s": {**{k: round(v, 6) for k, v in timer.stages.items()}, "total": round(timer.total, 6)},
+        "cpu_timings_s": {**{k: round(v, 6) for k, v in timer.cpu_stages.items()},
+                          "total": round(sum(timer.cpu_stages.values()), 6)},
     }
     if targets is not None:
         report["fit"] = fit_info
