@@ -4,11 +4,10 @@ planting): hip and knee turn so that the ankle reaches a target, the foot keeps 
 from __future__ import annotations
 
 import numpy as np
-from scipy.spatial.transform import Rotation
 
 from .errors import GaitwebError
 from .motion import Motion
-from .quaternions import cross, normalize_quaternions
+from .quaternions import cross, normalize_quaternions, quat_conjugate, quat_multiply
 
 MIN_REACH = 0.02  # m: targets nearer the hip than this are pushed out to it (the leg cannot fold flat)
 
@@ -34,7 +33,7 @@ def two_bone_ik(motion: Motion, hip: int, knee: int, ankle: int, targets: np.nda
     if sk.parents[knee] != hip or sk.parents[ankle] != knee:
         raise GaitwebError(f"leg IK needs hip → knee → ankle as direct parents ({sk.names[hip]}, "
                            f"{sk.names[knee]}, {sk.names[ankle]})")
-    pos, glob = motion.world_positions(), motion.global_rotation_matrices()
+    pos = motion.world_positions()
     a, b, c = pos[:, hip], pos[:, knee], pos[:, ankle]
     u_ab, l_ab = _unit(b - a)
     u_cb, l_cb = _unit(b - c)
@@ -50,14 +49,40 @@ def two_bone_ik(motion: Motion, hip: int, knee: int, ankle: int, targets: np.nda
     axis0[straight] = _unit(fallback)[0][straight]
     axis1, n1 = _unit(cross(u_ac, u_at))
     axis1[n1 < 1e-12] = axis0[n1 < 1e-12]
-    r0 = Rotation.from_rotvec(axis0 * (ac_ab_1 - ac_ab_0)[:, None])
-    r1 = Rotation.from_rotvec(axis0 * (ba_bc_1 - ba_bc_0)[:, None])
-    r2 = Rotation.from_rotvec(axis1 * ac_at_0[:, None])
-    g_hip = r2 * r0 * Rotation.from_matrix(glob[:, hip])
-    g_knee = r2 * r0 * r1 * Rotation.from_matrix(glob[:, knee])
-    g_parent = Rotation.from_matrix(glob[:, sk.parents[hip]])
+    g_parent = _global_quaternion(motion, sk.parents[hip])
+    g_hip_0 = quat_multiply(g_parent, _unit_local(motion, hip))
+    g_knee_0 = quat_multiply(g_hip_0, _unit_local(motion, knee))
+    g_ankle = quat_multiply(g_knee_0, _unit_local(motion, ankle))
+    turn = quat_multiply(_axis_angle(axis1, ac_at_0), _axis_angle(axis0, ac_ab_1 - ac_ab_0))
+    g_hip = quat_multiply(turn, g_hip_0)
+    g_knee = quat_multiply(turn, quat_multiply(_axis_angle(axis0, ba_bc_1 - ba_bc_0), g_knee_0))
     rotations = motion.rotations.copy()
-    rotations[:, hip] = (g_parent.inv() * g_hip).as_quat()
-    rotations[:, knee] = (g_hip.inv() * g_knee).as_quat()
-    rotations[:, ankle] = (g_knee.inv() * Rotation.from_matrix(glob[:, ankle])).as_quat()
-    return normalize_quaternions(rotations)
+    for joint, parent_now, now in ((hip, g_parent, g_hip), (knee, g_hip, g_knee), (ankle, g_knee, g_ankle)):
+        local = normalize_quaternions(quat_multiply(quat_conjugate(parent_now), now))
+        flipped = np.sum(local * rotations[:, joint], axis=-1, keepdims=True) < 0
+        rotations[:, joint] = np.where(flipped, -local, local)  # the hemisphere of the input rotation
+    return rotations
+
+
+def _unit_local(motion: Motion, joint: int) -> np.ndarray:
+    """Unit local quaternions (F, 4) of one joint (the forward kinematics normalizes them the same way)."""
+    return normalize_quaternions(motion.rotations[:, joint])
+
+
+def _global_quaternion(motion: Motion, joint: int) -> np.ndarray:
+    """World orientation (F, 4) of ``joint`` as quaternions: the product of the local ones down its chain
+    (a few products, where converting the cached world matrices back costs more)."""
+    chain = []
+    while joint >= 0:
+        chain.append(joint)
+        joint = motion.skeleton.parents[joint]
+    glob = _unit_local(motion, chain[-1])
+    for j in reversed(chain[:-1]):
+        glob = quat_multiply(glob, _unit_local(motion, j))
+    return glob
+
+
+def _axis_angle(axis: np.ndarray, angle: np.ndarray) -> np.ndarray:
+    """Quaternions (F, 4) turning by ``angle`` (F,) about unit ``axis`` (F, 3)."""
+    half = angle[:, None] / 2
+    return np.concatenate([axis * np.sin(half), np.cos(half)], axis=1)

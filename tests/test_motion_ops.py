@@ -28,6 +28,9 @@ def test_quaternion_helpers_agree_with_scipy(rotations):
     q = quat.quat_multiply(a.as_quat(), b.as_quat())
     assert np.allclose(Rotation.from_quat(q).as_matrix(), (a * b).as_matrix(), atol=1e-12)
     assert np.allclose(quat.quat_to_matrix(a.as_quat()), a.as_matrix(), atol=1e-12)
+    u, v = np.random.default_rng(1).normal(size=(2, 100, 3))
+    assert np.allclose(quat.cross(u, v), np.cross(u, v), atol=1e-12)
+    assert np.allclose(quat.quat_apply(a.as_quat(), v), a.apply(v), atol=1e-12)
     assert np.allclose(Rotation.from_quat(quat.quat_conjugate(a.as_quat())).as_matrix(), a.inv().as_matrix(), atol=1e-12)
     halfway = Rotation.from_quat(quat.nlerp(a.as_quat(), -b.as_quat(), 0.5))  # a sign flip is the same rotation
     assert np.allclose((halfway.inv() * a).magnitude(), (halfway.inv() * b).magnitude(), atol=1e-9)
@@ -58,6 +61,55 @@ def test_two_bone_ik_reaches_reachable_targets_and_keeps_the_foot(rotations):
     stretched = walk.copy(rotations=two_bone_ik(walk, *leg, far)).world_positions()
     reach = np.linalg.norm(stretched[:, leg[2]] - stretched[:, leg[0]], axis=1)
     assert np.allclose(reach, walk.skeleton.chain_length(leg[0], leg[2]), atol=1e-3)
+
+
+def scipy_two_bone_ik(motion, hip: int, knee: int, ankle: int, targets: np.ndarray) -> np.ndarray:
+    """The oracle: the straightforward form of the IK (scipy ``Rotation`` objects from the cached world
+    matrices), which ``two_bone_ik`` replaced with quaternion arrays for speed."""
+    sk = motion.skeleton
+    pos, glob = motion.world_positions(), motion.global_rotation_matrices()
+    a, b, c = pos[:, hip], pos[:, knee], pos[:, ankle]
+
+    def unit(v):
+        n = np.linalg.norm(v, axis=-1, keepdims=True)
+        return v / np.maximum(n, 1e-12), n[..., 0]
+
+    def angle(u, v):
+        return np.arccos(np.clip(np.sum(u * v, axis=-1), -1.0, 1.0))
+
+    (u_ab, l_ab), (u_cb, l_cb), (u_ac, _), (u_at, l_at) = unit(b - a), unit(b - c), unit(c - a), unit(targets - a)
+    l_at = np.clip(l_at, 0.02, l_ab + l_cb - 1e-4)
+    ac_ab_0, ba_bc_0, ac_at_0 = angle(u_ac, u_ab), angle(-u_ab, -u_cb), angle(u_ac, u_at)
+    ac_ab_1 = np.arccos(np.clip((l_cb ** 2 - l_ab ** 2 - l_at ** 2) / (-2 * l_ab * l_at), -1, 1))
+    ba_bc_1 = np.arccos(np.clip((l_at ** 2 - l_ab ** 2 - l_cb ** 2) / (-2 * l_ab * l_cb), -1, 1))
+    axis0, n0 = unit(np.cross(u_ac, u_ab))
+    axis0[n0 < 1e-6] = [-1.0, 0.0, 0.0]
+    axis1, n1 = unit(np.cross(u_ac, u_at))
+    axis1[n1 < 1e-12] = axis0[n1 < 1e-12]
+    r0 = Rotation.from_rotvec(axis0 * (ac_ab_1 - ac_ab_0)[:, None])
+    r1 = Rotation.from_rotvec(axis0 * (ba_bc_1 - ba_bc_0)[:, None])
+    r2 = Rotation.from_rotvec(axis1 * ac_at_0[:, None])
+    g_hip = r2 * r0 * Rotation.from_matrix(glob[:, hip])
+    g_knee = r2 * r0 * r1 * Rotation.from_matrix(glob[:, knee])
+    out = motion.rotations.copy()
+    out[:, hip] = (Rotation.from_matrix(glob[:, sk.parents[hip]]).inv() * g_hip).as_quat()
+    out[:, knee] = (g_hip.inv() * g_knee).as_quat()
+    out[:, ankle] = (g_knee.inv() * Rotation.from_matrix(glob[:, ankle])).as_quat()
+    return quat.normalize_quaternions(out)
+
+
+def test_two_bone_ik_gives_what_the_scipy_form_gives():
+    walk = generate_walker(11, duration_s=1.5)
+    for side in ("left", "right"):
+        leg = walk.skeleton.require(f"{side}_hip", f"{side}_knee", f"{side}_ankle")
+        offsets = np.random.default_rng(2).normal(0.0, 0.05, (walk.n_frames, 3))
+        targets = walk.world_positions()[:, leg[2]] + offsets
+        ours, oracle = two_bone_ik(walk, *leg, targets), scipy_two_bone_ik(walk, *leg, targets)
+        assert np.abs(np.abs(np.sum(ours * oracle, axis=-1)) - 1.0).max() < 1e-12  # same rotations (q ≡ −q)
+        assert np.all(np.sum(ours * walk.rotations, axis=-1) >= 0)  # in the input's hemisphere
+        moved = [walk.copy(rotations=r).world_positions() for r in (ours, oracle)]
+        assert np.abs(moved[0] - moved[1]).max() < 1e-12
+        assert np.abs(moved[0][:, leg[2]] - walk.world_positions()[:, leg[2]]).max() > 0.01  # it did move
 
 
 def test_contacts_and_the_flat_foot_of_a_walk():
