@@ -20,7 +20,7 @@ import numpy as np
 from scipy.spatial.transform import Rotation, Slerp
 
 from .errors import GaitwebError
-from .quaternions import quat_to_matrix
+from .quaternions import normalize_quaternions, quat_apply, quat_multiply, quat_to_matrix
 from .skeleton import Skeleton
 
 TRACKED, INFERRED, NOT_TRACKED = 2, 1, 0
@@ -116,7 +116,8 @@ class Motion:
 
     @cached_property
     def _fk(self) -> tuple[np.ndarray, np.ndarray]:
-        """(global rotation matrices (F, J, 3, 3), world positions (F, J, 3)), vectorized over frames."""
+        """(global rotation matrices (F, J, 3, 3), world positions (F, J, 3)), vectorized over frames and
+        over the joints of each level of the hierarchy."""
         local = quat_to_matrix(self.rotations)
         t = self._translations()
         parents = self.skeleton.parents
@@ -280,6 +281,25 @@ class Motion:
         kind = "rotational" if self.is_rotational else "positions"
         return (f"Motion({kind}, {self.n_frames} frames @ {self.fps:g} Hz, {self.skeleton.n_joints} joints, "
                 f"format={self.format!r}, warnings={len(self.warnings)})")
+
+
+def forward_kinematics(skeleton: Skeleton, rotations: np.ndarray, root: np.ndarray,
+                       local_translations: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """(global joint quaternions (F, J, 4), world positions (F, J, 3)) from local quaternions (F, J, 4), the
+    root path (F, 3) and the per-frame offsets from the parents (F, J, 3; default the skeleton's rest
+    offsets): one vectorized step per level of the hierarchy, on quaternion components (the shared forward
+    kinematics of phase cycles, whose edits need the global quaternions)."""
+    local = normalize_quaternions(np.asarray(rotations, dtype=np.float64))
+    offsets = skeleton.offsets if local_translations is None else local_translations
+    glob = np.empty_like(local)
+    pos = np.empty(local.shape[:-1] + (3,))
+    glob[:, 0], pos[:, 0] = local[:, 0], root
+    parents = skeleton.parents
+    for level in skeleton.levels:
+        g = glob[:, parents[level]]
+        glob[:, level] = quat_multiply(g, local[:, level])
+        pos[:, level] = pos[:, parents[level]] + quat_apply(g, offsets[..., level, :])
+    return glob, pos
 
 
 def joint_transforms(motion: Motion, rest_positions: np.ndarray) -> np.ndarray:

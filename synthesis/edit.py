@@ -32,7 +32,8 @@ import numpy as np
 
 from analysis.descriptor import ANGLES, fit_sinusoids, sinusoid, wrap_angle
 from motion import Skeleton
-from motion.quaternions import quat_apply, quat_conjugate, quat_multiply
+from motion.motion import forward_kinematics
+from motion.quaternions import quat_conjugate, quat_multiply
 
 from .cycle import PhaseCycle
 from .targets import ALL_NAMES, GaitTargets
@@ -91,17 +92,7 @@ def _segments(skeleton: Skeleton) -> dict[str, tuple[int, int]]:
 
 def _fk(cycle: PhaseCycle) -> tuple[np.ndarray, np.ndarray]:
     """(global joint quaternions (S+1, J, 4), world positions (S+1, J, 3)) of the cycle's samples."""
-    sk = cycle.skeleton
-    local = cycle.rotations
-    glob = np.empty_like(local)
-    pos = np.empty(local.shape[:2] + (3,))
-    glob[:, 0], pos[:, 0] = local[:, 0], cycle.root
-    for level in sk.levels:
-        parent = sk.parents[level]
-        g = glob[:, parent]
-        glob[:, level] = quat_multiply(g, local[:, level])
-        pos[:, level] = pos[:, parent] + quat_apply(g, sk.offsets[level])
-    return glob, pos
+    return forward_kinematics(cycle.skeleton, cycle.rotations, cycle.root)
 
 
 def _angles(pos: np.ndarray, skeleton: Skeleton) -> dict[str, np.ndarray]:
