@@ -26,10 +26,11 @@ from dataclasses import dataclass, field
 
 import numpy as np
 from scipy.ndimage import uniform_filter1d
-from scipy.signal import butter, find_peaks, sosfiltfilt
+from scipy.signal import find_peaks, sosfiltfilt
 from scipy.spatial.transform import Rotation
 
 from .errors import GaitwebError, MissingJointsError, NotEnoughDataError
+from .filters import butter_lowpass_sos
 from .motion import NOT_TRACKED, Motion
 
 HEEL_STRIKE, TOE_OFF = "heel_strike", "toe_off"
@@ -119,7 +120,7 @@ def _smooth(values: np.ndarray, fps: float, cutoff_hz: float) -> np.ndarray:
     nyquist = fps / 2
     if cutoff_hz >= 0.95 * nyquist or len(values) < 4:
         return values.copy()
-    sos = butter(2, cutoff_hz / nyquist, output="sos")
+    sos = butter_lowpass_sos(2, cutoff_hz / nyquist)
     return sosfiltfilt(sos, values, axis=0, padlen=min(9, len(values) - 1))
 
 

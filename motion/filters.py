@@ -6,6 +6,8 @@ Every filter returns a new Motion (the input is never modified) and records what
 
 from __future__ import annotations
 
+from functools import lru_cache
+
 import numpy as np
 from scipy.interpolate import PchipInterpolator
 
@@ -43,6 +45,22 @@ def _lowpass_columns(columns: np.ndarray, sos: np.ndarray) -> np.ndarray:
     return filtered
 
 
+def butter_lowpass_sos(order: int, wn: float) -> np.ndarray:
+    """Second-order sections of a Butterworth low-pass at ``wn`` (a fraction of Nyquist), designed once
+    per (order, wn): the design costs more than filtering a clip, and a query's capture is filtered
+    several times at the same few cutoffs. A fresh copy each call (scipy's ``sosfilt`` wants it writable)."""
+    return _butter_lowpass_sos(int(order), float(wn)).copy()
+
+
+@lru_cache(maxsize=64)
+def _butter_lowpass_sos(order: int, wn: float) -> np.ndarray:
+    # scipy.signal is imported here, not at the top: it pulls in scipy.stats (about a second of import)
+    # and the file readers that use this module's gap filling never low-pass.
+    from scipy.signal import butter
+
+    return butter(order, wn, btype="low", output="sos")
+
+
 def lowpass(motion: Motion, cutoff_hz: float = 6.0, order: int = 4) -> Motion:
     """Zero-phase Butterworth low-pass (``sosfiltfilt``) of positions, or of root positions and
     hemisphere-aligned quaternion components (renormalized) for rotational motions.
@@ -62,11 +80,7 @@ def lowpass(motion: Motion, cutoff_hz: float = 6.0, order: int = 4) -> Motion:
         result = motion.copy()
         result.warnings.append(f"low-pass skipped: {motion.n_frames} frames are too few to filter")
         return result
-    # scipy.signal is imported here, not at the top: it pulls in scipy.stats (about a second of import)
-    # and the file readers that use this module's gap filling never low-pass.
-    from scipy.signal import butter
-
-    sos = butter(order, cutoff_hz, btype="low", fs=motion.fps, output="sos")
+    sos = butter_lowpass_sos(order, 2 * cutoff_hz / motion.fps)  # the normalization scipy's ``fs=`` makes
     meta = _record(motion, f"lowpass {cutoff_hz:g} Hz order {order}")
     F = motion.n_frames
     if motion.positions is not None:

@@ -145,3 +145,21 @@ def test_fill_gaps_on_a_rotational_motion_interpolates_nan_quaternions():
     err = (Rotation.from_quat(out.rotations[20:23, 1]) * Rotation.from_quat(truth[20:23]).inv()).magnitude()
     assert err.max() < 0.03  # component PCHIP + renormalization: within 2 degrees over a 0.1 s gap
     assert np.allclose(out.root_positions[40:42, 2], t[40:42], atol=1e-6)
+
+
+def test_the_cached_butterworth_design_is_scipys_and_cannot_be_corrupted():
+    from scipy.signal import butter, sosfiltfilt
+
+    from motion.filters import butter_lowpass_sos
+
+    assert np.array_equal(butter_lowpass_sos(4, 2 * 6.0 / 30.0), butter(4, 6.0, btype="low", fs=30.0, output="sos"))
+    first = butter_lowpass_sos(2, 0.2)
+    first[:] = 0.0  # a caller writing into its copy does not change the next design
+    again = butter_lowpass_sos(2, 0.2)
+    assert np.array_equal(again, butter(2, 0.2, output="sos"))
+    motion = chain(90)
+    filtered = lowpass(motion, cutoff_hz=6.0)
+    flat = motion.positions.reshape(90, -1)
+    expected = sosfiltfilt(butter(4, 6.0, btype="low", fs=30.0, output="sos"), flat, axis=0,
+                           padlen=min(3 * 5, 89)).reshape(motion.positions.shape)
+    assert np.abs(filtered.positions - expected).max() < 1e-12
