@@ -17,7 +17,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.ndimage import binary_closing, gaussian_filter1d, label
+from scipy.ndimage import gaussian_filter1d, label
 
 from .motion import Motion
 from .skeleton import Skeleton
@@ -25,6 +25,7 @@ from .skeleton import Skeleton
 HEIGHT_TOL = 0.03  # m above the point's low height
 SPEED_TOL = 0.5  # m/s horizontal
 SIDES = ("left", "right")
+LOW_PERCENTILE = 5  # a foot point's own low height: robust to a glitch below the floor
 FOOT_JOINTS = ("left_ankle", "left_toe", "right_ankle", "right_toe")  # canonical joints that can touch the floor
 FLAT_SPEED = 0.3  # m/s: ankle and toe both slower than this: the foot stands
 SMOOTH_S = 0.05  # s: Gaussian smoothing of foot paths before their speed is taken (sensor jitter)
@@ -42,18 +43,48 @@ class Contact:
 
 
 def horizontal_speed(points: np.ndarray, fps: float) -> np.ndarray:
-    """Horizontal speed (F, ...) of trajectories (F, ..., 3), central differences."""
+    """Horizontal speed (F, ...) of trajectories (F, ..., 3), central differences (one-sided at the ends,
+    as ``np.gradient``), written out: planting asks for it a few dozen times per clip."""
     if len(points) < 2:
         return np.zeros(points.shape[:-1])
-    return np.linalg.norm(np.gradient(points[..., [0, 2]], axis=0), axis=-1) * fps
+    xz = points[..., [0, 2]]
+    step = np.empty_like(xz)
+    step[1:-1] = (xz[2:] - xz[:-2]) / 2.0
+    step[0], step[-1] = xz[1] - xz[0], xz[-1] - xz[-2]
+    return np.sqrt(step[..., 0] ** 2 + step[..., 1] ** 2) * fps
+
+
+def low_height(heights: np.ndarray) -> float:
+    """A foot point's own low height: the ``LOW_PERCENTILE``-th percentile of its heights (F,), NaNs left
+    out (``np.nanpercentile``'s linear interpolation, without its general machinery); NaN when none."""
+    known = np.sort(heights[~np.isnan(heights)])
+    if len(known) == 0:
+        return float("nan")
+    at = LOW_PERCENTILE / 100 * (len(known) - 1)
+    below = int(at)
+    above = min(below + 1, len(known) - 1)
+    return float(known[below] + (known[above] - known[below]) * (at - below))
+
+
+def close_short_gaps(mask: np.ndarray) -> np.ndarray:
+    """The mask (F,) with gaps of one or two frames between set frames set: a binary closing by three
+    frames (``scipy.ndimage.binary_closing(mask, np.ones(3), border_value=0) | mask``) written out with
+    shifted copies, which costs less than scipy's general morphology on a clip's frames."""
+    dilated = mask.copy()
+    dilated[1:] |= mask[:-1]
+    dilated[:-1] |= mask[1:]
+    eroded = dilated.copy()
+    eroded[1:] &= dilated[:-1]
+    eroded[:-1] &= dilated[1:]
+    eroded[[0, -1]] = False  # the border counts as unset
+    return eroded | mask
 
 
 def contact_mask(points: np.ndarray, fps: float, height_tol: float = HEIGHT_TOL,
                  speed_tol: float = SPEED_TOL) -> np.ndarray:
-    """Frames (F,) where a foot point (F, 3) is down: low and slow; one-frame gaps are closed."""
-    low = points[:, 1] < np.nanpercentile(points[:, 1], 5) + height_tol
-    mask = low & (horizontal_speed(points, fps) < speed_tol)
-    return binary_closing(mask, structure=np.ones(3), border_value=0) | mask
+    """Frames (F,) where a foot point (F, 3) is down: low and slow; gaps of one or two frames are closed."""
+    low = points[:, 1] < low_height(points[:, 1]) + height_tol
+    return close_short_gaps(low & (horizontal_speed(points, fps) < speed_tol))
 
 
 def foot_points(skeleton: Skeleton) -> dict[tuple[str, str], int]:

@@ -15,12 +15,14 @@ Because the heading is the start→end direction, ``root[-1, 0] == 0`` and ``roo
 from __future__ import annotations
 
 from dataclasses import dataclass, replace
+from functools import cached_property
 
 import numpy as np
 from scipy.spatial.transform import Rotation
 
 from motion import Motion, Skeleton
 from motion.errors import NotEnoughDataError
+from motion.motion import forward_kinematics
 from motion.quaternions import nlerp, quat_conjugate, quat_multiply
 
 N_SAMPLES = 32
@@ -44,6 +46,16 @@ class PhaseCycle:
     def n_samples(self) -> int:
         """S: the number of phase intervals."""
         return self.rotations.shape[0] - 1
+
+    @cached_property
+    def kinematics(self) -> tuple[np.ndarray, np.ndarray]:
+        """(global joint quaternions (S+1, J, 4), world positions (S+1, J, 3)) of the samples, computed once
+        per cycle and read-only; like a Motion's, a cycle's arrays are not changed in place (``replace``
+        makes a new cycle, without this cache)."""
+        glob, pos = forward_kinematics(self.skeleton, self.rotations, self.root)
+        glob.flags.writeable = False
+        pos.flags.writeable = False
+        return glob, pos
 
     @property
     def stride(self) -> float:

@@ -32,7 +32,6 @@ import numpy as np
 
 from analysis.descriptor import ANGLES, fit_sinusoids, sinusoid, wrap_angle
 from motion import Skeleton
-from motion.motion import forward_kinematics
 from motion.quaternions import quat_conjugate, quat_multiply
 
 from .cycle import PhaseCycle
@@ -90,11 +89,6 @@ def _segments(skeleton: Skeleton) -> dict[str, tuple[int, int]]:
     return out
 
 
-def _fk(cycle: PhaseCycle) -> tuple[np.ndarray, np.ndarray]:
-    """(global joint quaternions (S+1, J, 4), world positions (S+1, J, 3)) of the cycle's samples."""
-    return forward_kinematics(cycle.skeleton, cycle.rotations, cycle.root)
-
-
 def _angles(pos: np.ndarray, skeleton: Skeleton) -> dict[str, np.ndarray]:
     """Sagittal angle (S+1,) of every segment of :func:`_segments`: π/2 hanging down, smaller when the
     distal end is forward."""
@@ -109,12 +103,14 @@ def _fits(curves: dict[str, np.ndarray], names) -> dict[str, np.ndarray]:
     """(A, φ, c) of periodic curves (S+1,), fitted over one period of phase samples."""
     n = len(next(iter(curves.values()))) - 1
     phase = np.arange(n) / n
-    return {name: fit_sinusoids(curves[name][None, :-1], phase)[0] for name in names}
+    names = list(names)
+    fits = fit_sinusoids(np.stack([curves[name][:-1] for name in names]), phase)
+    return dict(zip(names, fits, strict=True))
 
 
 def cycle_fits(cycle: PhaseCycle) -> dict[str, np.ndarray]:
     """(A, φ, c) of the cycle's four descriptor angles and two knee flexions."""
-    pos = _fk(cycle)[1]
+    pos = cycle.kinematics[1]
     curves = {**_angles(pos, cycle.skeleton), **_knees(pos, cycle.skeleton)}
     return _fits(curves, (*ANGLES, "left_knee", "right_knee"))
 
@@ -156,7 +152,7 @@ def _hip_limits(curve: np.ndarray) -> np.ndarray:
 
 def step_width(cycle: PhaseCycle) -> float:
     """Median lateral distance between the ankles over the cycle (m)."""
-    pos = _fk(cycle)[1]
+    pos = cycle.kinematics[1]
     left, right = cycle.skeleton.require("left_ankle", "right_ankle")
     return float(np.median(np.abs(pos[:, left, 0] - pos[:, right, 0])))
 
@@ -169,7 +165,7 @@ def match_step_width(cycle: PhaseCycle, width_m: float) -> PhaseCycle:
     outward = np.sign(rest[left_hip, 0] - rest[right_hip, 0]) or 1.0
     legs = cycle.skeleton.leg_length()
     width = max(width_m, MIN_STEP_WIDTH * legs)
-    world = _fk(cycle)[0]
+    world = cycle.kinematics[0]
     for _ in range(2):
         turn = float(np.clip((width - step_width(cycle)) / (2 * legs), -MAX_ABDUCTION, MAX_ABDUCTION))
         cycle = rotate_about(cycle, {left_hip: outward * turn, right_hip: -outward * turn}, world, _FORWARD)
@@ -178,7 +174,7 @@ def match_step_width(cycle: PhaseCycle, width_m: float) -> PhaseCycle:
 
 def trunk_lean(cycle: PhaseCycle) -> float:
     """Mean sagittal angle of pelvis → neck against the vertical over the cycle (rad, positive forward)."""
-    pos = _fk(cycle)[1]
+    pos = cycle.kinematics[1]
     pelvis, neck = cycle.skeleton.require("pelvis", "neck")
     v = pos[:, neck] - pos[:, pelvis]
     return float(np.mean(np.arctan2(v[:, 2], v[:, 1])))
@@ -190,7 +186,7 @@ def match_trunk_lean(cycle: PhaseCycle, lean: float) -> PhaseCycle:
     if not cycle.skeleton.has("pelvis", "neck", "spine"):
         return cycle
     spine = cycle.skeleton.require("spine")[0]
-    world = _fk(cycle)[0]
+    world = cycle.kinematics[0]
     for _ in range(2):
         tilt = float(np.clip(lean - trunk_lean(cycle), -MAX_TRUNK_TILT, MAX_TRUNK_TILT))
         cycle = rotate_about(cycle, {spine: tilt}, world)
@@ -232,7 +228,7 @@ def edit_cycle(cycle: PhaseCycle, targets: GaitTargets, envelope: Envelope) -> t
                   for side in ("left", "right")})
     edited = cycle
     for _ in range(PASSES):
-        world, pos = _fk(edited)
+        world, pos = edited.kinematics
         angles = _angles(pos, sk)
         fits = _fits(angles, ANGLES)
         turns = {}
@@ -242,7 +238,7 @@ def edit_cycle(cycle: PhaseCycle, targets: GaitTargets, envelope: Envelope) -> t
             goal, fit = goals[arm], fits[arm]
             turns[joints[f"{side}_upper_arm"][0]] = sinusoid(goal, phase)[0] - goal[2] - (sinusoid(fit, phase)[0] - fit[2])
         edited = rotate_about(edited, turns, world)
-        world, pos = _fk(edited)
+        world, pos = edited.kinematics
         angles, knees = _angles(pos, sk), _knees(pos, sk)
         knee_fits = _fits(knees, knees)
         turns = {}

@@ -24,6 +24,7 @@ from motion.contacts import (
     contacts,
     foot_points,
     horizontal_speed,
+    low_height,
 )
 from motion.ik import two_bone_ik
 
@@ -80,7 +81,7 @@ def held_while_low(down: np.ndarray, points: np.ndarray, fps: float, height_tol:
     """A contact mask extended over the low, not yet swinging frames that follow it: once down, a foot
     point stays down until it rises or clearly swings (twice ``speed_tol``), so a blended foot that slides
     before lift-off is held rather than released at floor level."""
-    lingering = (points[:, 1] < np.nanpercentile(points[:, 1], 5) + height_tol) & \
+    lingering = (points[:, 1] < low_height(points[:, 1]) + height_tol) & \
         (horizontal_speed(points, fps) < 2 * speed_tol)
     runs, n = label(lingering | down)
     held = down.copy()

@@ -173,3 +173,22 @@ def test_one_gender_vocabulary():
         AvatarAttributes(gender="other")
     with pytest.raises(Exception, match="female, male, neutral"):
         WalkerParams(gender="other")
+
+
+def test_contact_primitives_give_what_scipy_and_numpy_give():
+    from scipy.ndimage import binary_closing
+
+    from motion.contacts import close_short_gaps, horizontal_speed, low_height
+
+    rng = np.random.default_rng(5)
+    for n in (1, 2, 3, 10, 200):
+        mask = rng.random(n) < 0.6
+        assert np.array_equal(close_short_gaps(mask), binary_closing(mask, structure=np.ones(3), border_value=0) | mask)
+        heights = rng.normal(0.1, 0.05, n)
+        heights[rng.random(n) < 0.1] = np.nan
+        expected = np.nanpercentile(heights, 5) if not np.isnan(heights).all() else np.nan
+        assert np.isclose(low_height(heights), expected, rtol=0, atol=1e-15, equal_nan=True)
+    points = rng.normal(size=(50, 4, 3))
+    expected = np.linalg.norm(np.gradient(points[..., [0, 2]], axis=0), axis=-1) * 60.0
+    assert np.abs(horizontal_speed(points, 60.0) - expected).max() < 1e-12
+    assert horizontal_speed(points[:2], 60.0).shape == (2, 4)
