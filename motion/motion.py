@@ -20,7 +20,7 @@ import numpy as np
 from scipy.spatial.transform import Rotation, Slerp
 
 from .errors import GaitwebError
-from .quaternions import normalize_quaternions, quat_apply, quat_multiply, quat_to_matrix
+from .quaternions import forward_chain, normalize_quaternions, quat_to_matrix
 from .skeleton import Skeleton
 
 TRACKED, INFERRED, NOT_TRACKED = 2, 1, 0
@@ -116,22 +116,12 @@ class Motion:
 
     @cached_property
     def _fk(self) -> tuple[np.ndarray, np.ndarray]:
-        """(global rotation matrices (F, J, 3, 3), world positions (F, J, 3)), vectorized over frames and
-        over the joints of each level of the hierarchy."""
-        local = quat_to_matrix(self.rotations)
-        t = self._translations()
-        parents = self.skeleton.parents
-        glob = np.empty_like(local)
-        pos = np.empty_like(t)
-        glob[:, 0] = local[:, 0]
-        pos[:, 0] = t[:, 0]
-        for level in self.skeleton.levels:
-            g = glob[:, parents[level]]
-            glob[:, level] = g @ local[:, level]
-            pos[:, level] = pos[:, parents[level]] + (g @ t[:, level, :, None])[..., 0]
-        glob.flags.writeable = False  # cached: a caller that wrote into them would corrupt every later read
+        """(global rotation matrices (F, J, 3, 3), world positions (F, J, 3)), vectorized over frames."""
+        glob, pos = forward_kinematics(self.skeleton, self.rotations, self.root_positions, self.local_translations)
+        matrices = quat_to_matrix(glob)
+        matrices.flags.writeable = False  # cached: a caller that wrote into them would corrupt every later read
         pos.flags.writeable = False
-        return glob, pos
+        return matrices, pos
 
     def world_positions(self) -> np.ndarray:
         """World joint positions (F, J, 3) in metres. Computed once and returned read-only (copy to modify);
@@ -287,19 +277,11 @@ def forward_kinematics(skeleton: Skeleton, rotations: np.ndarray, root: np.ndarr
                        local_translations: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
     """(global joint quaternions (F, J, 4), world positions (F, J, 3)) from local quaternions (F, J, 4), the
     root path (F, 3) and the per-frame offsets from the parents (F, J, 3; default the skeleton's rest
-    offsets): one vectorized step per level of the hierarchy, on quaternion components (the shared forward
-    kinematics of phase cycles, whose edits need the global quaternions)."""
+    offsets), vectorized over frames and over the joints of each level (``quaternions.forward_chain``):
+    the forward kinematics of motions and of phase cycles."""
     local = normalize_quaternions(np.asarray(rotations, dtype=np.float64))
     offsets = skeleton.offsets if local_translations is None else local_translations
-    glob = np.empty_like(local)
-    pos = np.empty(local.shape[:-1] + (3,))
-    glob[:, 0], pos[:, 0] = local[:, 0], root
-    parents = skeleton.parents
-    for level in skeleton.levels:
-        g = glob[:, parents[level]]
-        glob[:, level] = quat_multiply(g, local[:, level])
-        pos[:, level] = pos[:, parents[level]] + quat_apply(g, offsets[..., level, :])
-    return glob, pos
+    return forward_chain(skeleton.parents, skeleton.levels, local, offsets, root)
 
 
 def joint_transforms(motion: Motion, rest_positions: np.ndarray) -> np.ndarray:

@@ -10,29 +10,48 @@ from __future__ import annotations
 import numpy as np
 
 
+def _hamilton(a, b) -> tuple[np.ndarray, ...]:
+    """Components (x, y, z, w) of the Hamilton product of quaternions given as their four components."""
+    ax, ay, az, aw = a
+    bx, by, bz, bw = b
+    return (aw * bx + ax * bw + ay * bz - az * by,
+            aw * by - ax * bz + ay * bw + az * bx,
+            aw * bz + ax * by - ay * bx + az * bw,
+            aw * bw - ax * bx - ay * by - az * bz)
+
+
+def _cross(a, b) -> tuple[np.ndarray, ...]:
+    """Components of the cross product of 3-vectors given as their three components."""
+    ax, ay, az = a
+    bx, by, bz = b
+    return ay * bz - az * by, az * bx - ax * bz, ax * by - ay * bx
+
+
+def _last_axis(x: np.ndarray, n: int) -> list[np.ndarray]:
+    return [x[..., k] for k in range(n)]
+
+
+def _stacked(components: tuple[np.ndarray, ...], shape: tuple[int, ...]) -> np.ndarray:
+    out = np.empty(shape)
+    for k, c in enumerate(components):
+        out[..., k] = c
+    return out
+
+
 def quat_multiply(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     """Hamilton product of quaternion arrays in (x, y, z, w) order, broadcasting. Written on the last-axis
-    components directly (no ``moveaxis``/``stack``): forward kinematics calls it once per skeleton level."""
+    components directly (no ``moveaxis``/``stack``), which costs less than the axis bookkeeping."""
     a, b = np.asarray(a, dtype=np.float64), np.asarray(b, dtype=np.float64)
-    ax, ay, az, aw = a[..., 0], a[..., 1], a[..., 2], a[..., 3]
-    bx, by, bz, bw = b[..., 0], b[..., 1], b[..., 2], b[..., 3]
-    out = np.empty(np.broadcast_shapes(a.shape, b.shape))
-    out[..., 0] = aw * bx + ax * bw + ay * bz - az * by
-    out[..., 1] = aw * by - ax * bz + ay * bw + az * bx
-    out[..., 2] = aw * bz + ax * by - ay * bx + az * bw
-    out[..., 3] = aw * bw - ax * bx - ay * by - az * bz
-    return out
+    shape = a.shape if a.shape == b.shape else np.broadcast_shapes(a.shape, b.shape)
+    return _stacked(_hamilton(_last_axis(a, 4), _last_axis(b, 4)), shape)
 
 
 def cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     """Cross product of 3-vector arrays along the last axis, broadcasting; ``np.cross`` without its axis
     bookkeeping, which costs more than the product on the small arrays of a cycle or a clip."""
     a, b = np.asarray(a, dtype=np.float64), np.asarray(b, dtype=np.float64)
-    out = np.empty(np.broadcast_shapes(a.shape, b.shape))
-    out[..., 0] = a[..., 1] * b[..., 2] - a[..., 2] * b[..., 1]
-    out[..., 1] = a[..., 2] * b[..., 0] - a[..., 0] * b[..., 2]
-    out[..., 2] = a[..., 0] * b[..., 1] - a[..., 1] * b[..., 0]
-    return out
+    shape = a.shape if a.shape == b.shape else np.broadcast_shapes(a.shape, b.shape)
+    return _stacked(_cross(_last_axis(a, 3), _last_axis(b, 3)), shape)
 
 
 def quat_apply(q: np.ndarray, v: np.ndarray) -> np.ndarray:
@@ -43,6 +62,29 @@ def quat_apply(q: np.ndarray, v: np.ndarray) -> np.ndarray:
     return v + w * t + cross(u, t)
 
 
+def forward_chain(parents: np.ndarray, levels: list[np.ndarray], local: np.ndarray, offsets: np.ndarray,
+                  root: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(global quaternions (F, J, 4), positions (F, J, 3)) of a joint hierarchy from unit local quaternions
+    (F, J, 4), offsets from the parents ((J, 3) or (F, J, 3)) and the root path (F, 3). Computed with the
+    components first and the frames last, (4, J, F), so every product works on contiguous rows of frames:
+    one step per level of the hierarchy (``levels``: joints by depth), then every offset rotated at once."""
+    q = np.ascontiguousarray(local.transpose(2, 1, 0))
+    off = offsets.T[..., None] if offsets.ndim == 2 else offsets.transpose(2, 1, 0)
+    glob = np.empty_like(q)
+    glob[:, 0] = q[:, 0]
+    for level in levels:
+        glob[:, level] = np.stack(_hamilton(glob[:, parents[level]], q[:, level]))
+    g = glob[:, parents[1:]]
+    v = off[:, 1:]
+    t = 2 * np.stack(_cross(g[:3], v))
+    rotated = v + g[3] * t + np.stack(_cross(g[:3], t))
+    pos = np.empty((3,) + q.shape[1:])
+    pos[:, 0] = np.asarray(root, dtype=np.float64).T
+    for level in levels:
+        pos[:, level] = pos[:, parents[level]] + rotated[:, level - 1]
+    return np.ascontiguousarray(glob.transpose(2, 1, 0)), np.ascontiguousarray(pos.transpose(2, 1, 0))
+
+
 def quat_conjugate(q: np.ndarray) -> np.ndarray:
     """Inverse of unit quaternions (x, y, z, w)."""
     return q * np.array([-1.0, -1.0, -1.0, 1.0])
@@ -50,7 +92,7 @@ def quat_conjugate(q: np.ndarray) -> np.ndarray:
 
 def normalize_quaternions(q: np.ndarray) -> np.ndarray:
     """Unit quaternions along the last axis."""
-    return q / np.linalg.norm(q, axis=-1, keepdims=True)
+    return q / np.sqrt(np.einsum("...k,...k->...", q, q))[..., None]
 
 
 def quat_to_matrix(q: np.ndarray) -> np.ndarray:

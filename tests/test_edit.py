@@ -14,7 +14,6 @@ from synthesis.edit import (
     HIP_EXTENSION_MAX,
     HIP_FLEXION_MAX,
     _angles,
-    _fk,
     cycle_fits,
     edit_cycle,
     step_width,
@@ -78,7 +77,7 @@ def test_impossible_figures_are_clipped_to_the_envelope_and_joint_limits(setting
     wild[DESCRIPTOR_NAMES.index("right_hip_offset")] = 0.2
     edited, report = edit_cycle(database.cycle(2), replace(targets, descriptor=wild), tables.envelope)
     assert {"left_hip_amplitude", "right_hip_offset"} <= set(report["clipped"])
-    thighs = _angles(_fk(edited)[1], edited.skeleton)
+    thighs = _angles(edited.kinematics[1], edited.skeleton)
     for side in ("left_hip", "right_hip"):
         assert thighs[side].min() >= np.pi / 2 - HIP_FLEXION_MAX - 1e-3
         assert thighs[side].max() <= np.pi / 2 + HIP_EXTENSION_MAX + 1e-3

@@ -192,3 +192,24 @@ def test_contact_primitives_give_what_scipy_and_numpy_give():
     expected = np.linalg.norm(np.gradient(points[..., [0, 2]], axis=0), axis=-1) * 60.0
     assert np.abs(horizontal_speed(points, 60.0) - expected).max() < 1e-12
     assert horizontal_speed(points[:2], 60.0).shape == (2, 4)
+
+
+def test_forward_kinematics_gives_what_the_joint_by_joint_matrix_chain_gives():
+    from motion.motion import forward_kinematics
+
+    walk = generate_walker(6, duration_s=1.0)
+    rng = np.random.default_rng(4)
+    shifted = walk.copy(local_translations=walk.skeleton.offsets + rng.normal(0, 0.01, (walk.n_frames,) + walk.skeleton.offsets.shape))
+    for motion in (walk, shifted):
+        local = Rotation.from_quat(motion.rotations.reshape(-1, 4)).as_matrix().reshape(motion.n_frames, -1, 3, 3)
+        t = motion._translations()
+        glob, pos = np.empty_like(local), np.empty_like(t)
+        glob[:, 0], pos[:, 0] = local[:, 0], t[:, 0]
+        for j in range(1, motion.skeleton.n_joints):  # the oracle: one joint at a time
+            p = motion.skeleton.parents[j]
+            glob[:, j] = glob[:, p] @ local[:, j]
+            pos[:, j] = pos[:, p] + np.einsum("fab,fb->fa", glob[:, p], t[:, j])
+        assert np.abs(motion.copy().world_positions() - pos).max() < 1e-12
+        assert np.abs(motion.copy().global_rotation_matrices() - glob).max() < 1e-12
+        quats, _ = forward_kinematics(motion.skeleton, motion.rotations, motion.root_positions, motion.local_translations)
+        assert np.abs(Rotation.from_quat(quats.reshape(-1, 4)).as_matrix().reshape(glob.shape) - glob).max() < 1e-12
