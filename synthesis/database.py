@@ -90,6 +90,22 @@ def descriptor_distances(x: np.ndarray, X: np.ndarray, scale: np.ndarray) -> np.
     return np.linalg.norm(diff / scale, axis=-1)
 
 
+def nearest(distances: np.ndarray, k: int) -> np.ndarray:
+    """Indices of the ``k`` smallest ``distances``, nearest first, ties in index order: what
+    ``np.argsort(distances, kind="stable")[:k]`` gives, found by a partition (linear in the number of walks)
+    and a sort of the few below the k-th distance, so a large database is not sorted for five walks."""
+    distances = np.asarray(distances)
+    if k >= len(distances):
+        return np.argsort(distances, kind="stable")[:k]
+    if k <= 0:
+        return np.zeros(0, dtype=np.intp)
+    kth = distances[np.argpartition(distances, k - 1)[k - 1]]
+    if np.isnan(kth):  # fewer than k comparable walks: the sort puts the rest last, in index order
+        return np.argsort(distances, kind="stable")[:k]
+    near = np.flatnonzero(distances <= kth)  # every tie of the k-th too, in index order
+    return near[np.argsort(distances[near], kind="stable")[:k]]
+
+
 def pairwise_distances(X: np.ndarray, scale: np.ndarray) -> np.ndarray:
     """Standardized descriptor distances between the rows of ``X`` (N, 24), condensed as scipy's ``pdist``
     orders them (pairs i < j, row by row); one vectorized call per row."""

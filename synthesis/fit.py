@@ -26,6 +26,8 @@ from scipy.optimize import nnls
 
 from analysis.descriptor import ANGLES, DESCRIPTOR_NAMES, QUARTERS
 
+from .database import nearest
+
 GRAVITY = 9.81
 SUM_TO_ONE_WEIGHT = 1e3
 N_CANDIDATES = 8
@@ -142,7 +144,7 @@ def fit_weights(query: np.ndarray, features: np.ndarray, scale: np.ndarray, mask
         use = np.arange(len(scale))
     z = (features[candidates][:, use] - query[use]) / scale[use]
     distance = np.linalg.norm(z, axis=1)
-    order = np.argsort(distance, kind="stable")[:COMPATIBILITY_POOL * n_candidates]
+    order = nearest(distance, COMPATIBILITY_POOL * n_candidates)
     near = candidates[order]
     rows = np.sort(near)
     loaded = np.asarray(rotations[rows], dtype=np.float64)

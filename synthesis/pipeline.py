@@ -46,7 +46,7 @@ from motion.io import load_segments, save_bvh
 
 from .blend import blend_arrays, inverse_distance_weights
 from .cycle import PhaseCycle
-from .database import GaitDatabase, descriptor_distances, descriptor_scale, pairwise_distances
+from .database import GaitDatabase, descriptor_distances, descriptor_scale, nearest, pairwise_distances
 from .edit import Envelope, edit_cycle
 from .feet import HEIGHT_TOL, foot_skate, on_floor, plant_feet, stance_velocity_correction
 from .fidelity import query_fidelity
@@ -227,9 +227,9 @@ def select(query: Query | np.ndarray, database: GaitDatabase, model: SimilarityM
     if dissimilar:
         return most_dissimilar(labels, probabilities, distances, gate, len(similar))
     if len(similar):
-        chosen, mode = similar[np.argsort(distances[similar], kind="stable")[:max_blend]], "similar"
+        chosen, mode = similar[nearest(distances[similar], max_blend)], "similar"
     else:
-        chosen, mode = np.argsort(distances, kind="stable")[:k_fallback], "fallback_nearest"
+        chosen, mode = nearest(distances, k_fallback), "fallback_nearest"
     return Selection(chosen, inverse_distance_weights(distances[chosen]), probabilities, distances, mode,
                      len(similar))
 
@@ -500,7 +500,7 @@ def synthesize(query: Motion | str | os.PathLike, database: GaitDatabase, model:
         "blend": [{"id": database.info[i]["id"], "weight": float(w), "probability_similar": float(chosen.probabilities[i]),
                    "distance": float(chosen.distances[i])} for i, w in zip(chosen.indices, chosen.weights, strict=True)],
         "similar_set": [{"id": database.info[i]["id"], "probability_similar": float(chosen.probabilities[i])}
-                        for i in np.flatnonzero(chosen.probabilities >= 0.5)][:100],
+                        for i in np.flatnonzero(chosen.probabilities >= 0.5)[:100]],
         "cycle": {"duration_s": cycle.duration_s, "stride_m": float(motion.meta["stride_m"]), "n_cycles": n_cycles,
                   "fps": fps},
         "proportions": proportions,
