@@ -49,10 +49,8 @@ def two_bone_ik(motion: Motion, hip: int, knee: int, ankle: int, targets: np.nda
     axis0[straight] = _unit(fallback)[0][straight]
     axis1, n1 = _unit(cross(u_ac, u_at))
     axis1[n1 < 1e-12] = axis0[n1 < 1e-12]
-    g_parent = _global_quaternion(motion, sk.parents[hip])
-    g_hip_0 = quat_multiply(g_parent, _unit_local(motion, hip))
-    g_knee_0 = quat_multiply(g_hip_0, _unit_local(motion, knee))
-    g_ankle = quat_multiply(g_knee_0, _unit_local(motion, ankle))
+    glob = motion.global_quaternions()
+    g_parent, g_hip_0, g_knee_0, g_ankle = (glob[:, j] for j in (sk.parents[hip], hip, knee, ankle))
     turn = quat_multiply(_axis_angle(axis1, ac_at_0), _axis_angle(axis0, ac_ab_1 - ac_ab_0))
     g_hip = quat_multiply(turn, g_hip_0)
     g_knee = quat_multiply(turn, quat_multiply(_axis_angle(axis0, ba_bc_1 - ba_bc_0), g_knee_0))
@@ -62,24 +60,6 @@ def two_bone_ik(motion: Motion, hip: int, knee: int, ankle: int, targets: np.nda
         flipped = np.sum(local * rotations[:, joint], axis=-1, keepdims=True) < 0
         rotations[:, joint] = np.where(flipped, -local, local)  # the hemisphere of the input rotation
     return rotations
-
-
-def _unit_local(motion: Motion, joint: int) -> np.ndarray:
-    """Unit local quaternions (F, 4) of one joint (the forward kinematics normalizes them the same way)."""
-    return normalize_quaternions(motion.rotations[:, joint])
-
-
-def _global_quaternion(motion: Motion, joint: int) -> np.ndarray:
-    """World orientation (F, 4) of ``joint`` as quaternions: the product of the local ones down its chain
-    (a few products, where converting the cached world matrices back costs more)."""
-    chain = []
-    while joint >= 0:
-        chain.append(joint)
-        joint = motion.skeleton.parents[joint]
-    glob = _unit_local(motion, chain[-1])
-    for j in reversed(chain[:-1]):
-        glob = quat_multiply(glob, _unit_local(motion, j))
-    return glob
 
 
 def _axis_angle(axis: np.ndarray, angle: np.ndarray) -> np.ndarray:

@@ -116,12 +116,19 @@ class Motion:
 
     @cached_property
     def _fk(self) -> tuple[np.ndarray, np.ndarray]:
-        """(global rotation matrices (F, J, 3, 3), world positions (F, J, 3)), vectorized over frames."""
+        """(global joint quaternions (F, J, 4), world positions (F, J, 3)), vectorized over frames; read-only
+        (cached: a caller that wrote into them would corrupt every later read)."""
         glob, pos = forward_kinematics(self.skeleton, self.rotations, self.root_positions, self.local_translations)
-        matrices = quat_to_matrix(glob)
-        matrices.flags.writeable = False  # cached: a caller that wrote into them would corrupt every later read
+        glob.flags.writeable = False
         pos.flags.writeable = False
-        return matrices, pos
+        return glob, pos
+
+    @cached_property
+    def _matrices(self) -> np.ndarray:
+        """Global rotation matrices (F, J, 3, 3), made from the cached quaternions only when asked for."""
+        matrices = quat_to_matrix(self._fk[0])
+        matrices.flags.writeable = False
+        return matrices
 
     def world_positions(self) -> np.ndarray:
         """World joint positions (F, J, 3) in metres. Computed once and returned read-only (copy to modify);
@@ -130,11 +137,20 @@ class Motion:
             return self.positions
         return self._fk[1]
 
+    def _require_rotations(self) -> None:
+        if self.rotations is None:
+            raise GaitwebError("a position-only motion has no joint rotations")
+
     def global_rotation_matrices(self) -> np.ndarray:
         """World orientation of every joint (F, J, 3, 3), read-only like :meth:`world_positions`; rotational
         motions only."""
-        if self.rotations is None:
-            raise GaitwebError("a position-only motion has no joint rotations")
+        self._require_rotations()
+        return self._matrices
+
+    def global_quaternions(self) -> np.ndarray:
+        """World orientation of every joint as unit quaternions (F, J, 4), read-only like
+        :meth:`world_positions`; rotational motions only."""
+        self._require_rotations()
         return self._fk[0]
 
     def joint(self, name: str) -> np.ndarray:
@@ -145,7 +161,7 @@ class Motion:
         """World positions (F, 3) of the BVH end sites, keyed by their joint."""
         if self.rotations is None:
             return {}
-        glob, pos = self._fk
+        glob, pos = self.global_rotation_matrices(), self.world_positions()
         return {j: pos[:, j] + glob[:, j] @ o for j, o in self.skeleton.end_sites.items()}
 
     # ------------------------------------------------------- walking frame
@@ -186,6 +202,20 @@ class Motion:
         return self.copy(rotations=cut(self.rotations), root_positions=cut(self.root_positions),
                          positions=cut(self.positions), local_translations=cut(self.local_translations),
                          tracking=cut(self.tracking))
+
+    def moved(self, offset: np.ndarray) -> Motion:
+        """The motion moved by a world translation ``offset`` (3,), its forward kinematics carried over
+        (shifted) where already computed instead of computed again."""
+        offset = np.asarray(offset, dtype=np.float64)
+        if self.positions is not None:
+            return self.copy(positions=self.positions + offset)
+        moved = self.copy(root_positions=self.root_positions + offset)
+        if "_fk" in self.__dict__:
+            glob, pos = self._fk
+            pos = pos + offset
+            pos.flags.writeable = False
+            moved.__dict__["_fk"] = (glob, pos)
+        return moved
 
     def transformed(self, rotation: Rotation, translation: np.ndarray | None = None) -> Motion:
         """The motion with the world rotated by ``rotation`` then moved by ``translation``."""

@@ -166,9 +166,7 @@ def on_floor(motion: Motion) -> Motion:
     rest = motion.skeleton.rest_positions()
     ends = [rest[j, 1] + o[1] for j, o in motion.skeleton.end_sites.items() if j in points]
     clearance = float(rest[points, 1].min() - min([rest[points, 1].min(), *ends]))
-    root = motion.root_positions.copy()
-    root[:, 1] += clearance - float(np.percentile(lowest, 5))
-    return motion.copy(root_positions=root)
+    return motion.moved(np.array([0.0, clearance - float(np.percentile(lowest, 5)), 0.0]))
 
 
 def plant_feet(motion: Motion, height_tol: float = HEIGHT_TOL, speed_tol: float = SPEED_TOL,

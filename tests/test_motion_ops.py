@@ -213,3 +213,15 @@ def test_forward_kinematics_gives_what_the_joint_by_joint_matrix_chain_gives():
         assert np.abs(motion.copy().global_rotation_matrices() - glob).max() < 1e-12
         quats, _ = forward_kinematics(motion.skeleton, motion.rotations, motion.root_positions, motion.local_translations)
         assert np.abs(Rotation.from_quat(quats.reshape(-1, 4)).as_matrix().reshape(glob.shape) - glob).max() < 1e-12
+
+
+def test_a_moved_motion_carries_its_kinematics_and_they_match_a_fresh_computation():
+    walk = generate_walker(8, duration_s=1.0)
+    walk.world_positions()
+    moved = walk.moved(np.array([0.1, -0.02, 0.3]))
+    fresh = moved.copy()
+    assert "_fk" in moved.__dict__ and "_fk" not in fresh.__dict__
+    assert np.abs(moved.world_positions() - fresh.world_positions()).max() < 1e-12
+    assert np.abs(moved.root_positions - walk.root_positions - [0.1, -0.02, 0.3]).max() < 1e-15
+    quats = Rotation.from_quat(walk.global_quaternions().reshape(-1, 4)).as_matrix()
+    assert np.abs(quats.reshape(walk.global_rotation_matrices().shape) - walk.global_rotation_matrices()).max() < 1e-12
