@@ -10,8 +10,9 @@ latency depends on the number of gaits and on the similar set, not on how the ga
 proxy labels. Figures: median wall and CPU time of ``synthesize`` over ``--repeats`` runs for the paper's
 method (the in-process baseline) and the gaitweb method (weight fit and cycle edit), stages, against the
 paper's 3–15 s and the goals (≤ 50 ms at 25 gaits, ≤ 1 s at 10,000; judged on CPU time, which a busy
-shared machine does not inflate). The first gaitweb call on a database computes its fit tables (not part
-of the latency, like the database's cache). Baselines in the same process: the
+shared machine inflates far less than wall time), with the median CPU ms of every stage (the report's
+``cpu_timings_s``) and the load average. The first gaitweb call on a database computes its fit tables (not
+part of the latency, like the database's cache; shown as "first CPU ms"). Baselines in the same process: the
 blend done with scipy's ``Rotation.mean`` per joint and phase sample in a Python loop, and the classifier
 called once per database gait instead of once for all.
 """
@@ -93,16 +94,16 @@ def build_databases(sizes: list[int], cache: Path, distinct: int) -> dict[int, G
     return databases
 
 
-def timed(fn, repeats: int) -> tuple[float, float, object]:
-    """Median wall-clock and median CPU seconds of ``fn`` over ``repeats`` runs, and its last result. On a
+def timed(fn, repeats: int) -> tuple[float, float, list]:
+    """Median wall-clock and median CPU seconds of ``fn`` over ``repeats`` runs, and its results. On a
     shared machine the CPU time is the better estimate of the latency on an idle one."""
-    wall, cpu, result = [], [], None
+    wall, cpu, results = [], [], []
     for _ in range(repeats):
         start, start_cpu = time.perf_counter(), time.process_time()
-        result = fn()
+        results.append(fn())
         wall.append(time.perf_counter() - start)
         cpu.append(time.process_time() - start_cpu)
-    return statistics.median(wall), statistics.median(cpu), result
+    return statistics.median(wall), statistics.median(cpu), results
 
 
 def naive_blend(rotations: np.ndarray, weights: np.ndarray) -> np.ndarray:
@@ -137,8 +138,8 @@ def main() -> None:
     print(f"\nquery: {query.name} (Kinect-v2-like export, 6 s); output: 4 cycles BVH at 60 Hz")
     load = os.getloadavg()[0]
     print(f"load average {load:.1f} on {os.cpu_count()} CPUs (wall times inflate on a busy machine; CPU ms does not)")
-    print(f"{'gaits':>7} {'method':>8}{'wall ms':>9}{'CPU ms':>8}{'similar':>9}{'blended':>9}"
-          f"   stages of the last run (wall ms)   vs paper 3 s   goal (CPU)   CPU vs paper method")
+    print(f"{'gaits':>7} {'method':>8}{'wall ms':>9}{'CPU ms':>8}{'similar':>9}{'blended':>9}{'first CPU ms':>14}"
+          f"   stages, median CPU ms   vs paper 3 s   goal (CPU)   CPU vs paper method")
     for n in sorted(databases):
         database = databases[n]
         baseline = None
@@ -146,15 +147,19 @@ def main() -> None:
             def run(db=database, m=method):
                 return synthesize(query, db, model, method=m, output=out, quality=False)
 
-            run()  # warm-up (imports, caches, the gaitweb method's fit tables)
-            seconds, cpu, (_, report) = timed(run, args.repeats)
+            _, first, _ = timed(run, 1)  # warm-up (imports, caches, the gaitweb method's fit tables)
+            seconds, cpu, reports = timed(run, args.repeats)
+            report = reports[-1][1]
             baseline = baseline or cpu
-            stages = " ".join(f"{k}={1000 * v:.1f}" for k, v in report["timings_s"].items() if k != "total")
+            stages = " ".join(f"{k}={1000 * statistics.median(r[1]['cpu_timings_s'][k] for r in reports):.1f}"
+                              for k in report["cpu_timings_s"] if k != "total")
             goal = GOALS_S.get(n)
             verdict = "" if goal is None else ("met" if cpu <= goal else "MISSED") + f" (≤ {1000 * goal:.0f} ms)"
             print(f"{n:>7} {method:>8}{1000 * seconds:>9.1f}{1000 * cpu:>8.1f}{report['database']['similar']:>9}"
-                  f"{len(report['blend']):>9}   {stages}   {PAPER_S[0] / seconds:>5.0f}–{PAPER_S[1] / seconds:.0f}× faster"
-                  f"   {verdict}   {cpu / baseline:.2f}×")
+                  f"{len(report['blend']):>9}{1000 * first:>14.0f}   {stages}   "
+                  f"{PAPER_S[0] / seconds:>5.0f}–{PAPER_S[1] / seconds:.0f}× faster   {verdict}   {cpu / baseline:.2f}×",
+                  flush=True)
+    print(f"load average at the end {os.getloadavg()[0]:.1f}")
 
     print("\nbaselines (same process):")
     database = databases[min(databases, key=lambda k: abs(k - 250))]
