@@ -749,3 +749,34 @@ def test_fuzz_damaged_recordings_run_the_whole_pipeline_cleanly(seed, frames, no
         except MotionFormatError:
             return
     assert segments and all(m.n_frames >= 1 and m.positions.shape[1:] == (19, 3) for m in segments)
+
+
+def test_numpys_table_reader_gives_what_pandas_gives(shared_data, tmp_path, monkeypatch):
+    """The fast path (numpy's loadtxt) against the pandas path it sits in front of, on every real file and on
+    a table with empty cells (which loadtxt refuses, so pandas reads it)."""
+    import motion.formats.kinect as kinect
+
+    files = [p for p in kinect_files(shared_data) if p.suffix == ".csv"][:6]
+    text = open(files[0]).read().splitlines()
+    header, *rows = text
+    rows[3] = ",".join("" if k == 2 else cell for k, cell in enumerate(rows[3].split(",")))  # one empty cell
+    gappy = tmp_path / "gappy.csv"
+    gappy.write_text("\n".join([header, *rows]) + "\n")
+    loadtxt, read_by_numpy = kinect._loadtxt, []
+
+    def counted(*args):
+        table = loadtxt(*args)
+        read_by_numpy.append(table is not None)
+        return table
+
+    monkeypatch.setattr(kinect, "_loadtxt", counted)
+    fast = [kinect.read_kinect(p) for p in [*files, gappy]]
+    assert read_by_numpy == [True] * len(files) + [False]
+    monkeypatch.setattr(kinect, "_loadtxt", lambda *args: None)
+    slow = [kinect.read_kinect(p) for p in [*files, gappy]]
+    for segments_fast, segments_slow in zip(fast, slow, strict=True):
+        assert len(segments_fast) == len(segments_slow)
+        for a, b in zip(segments_fast, segments_slow, strict=True):
+            assert np.array_equal(a.positions, b.positions, equal_nan=True)
+            assert a.warnings == b.warnings and a.fps == b.fps
+    assert kinect._loadtxt([header.replace(",", ";")], ",", [0]) is None  # not a number: left to pandas

@@ -257,6 +257,9 @@ def _table_values(
             for _, line in body
         ]
         if all(line.count(delimiter) == expected for line in lines):
+            table = _loadtxt(lines, delimiter, needed)
+            if table is not None and len(table) == len(body) and not np.isinf(table).any():
+                return table
             try:
                 frame = pd.read_csv(
                     io.StringIO("\n".join(lines)),
@@ -283,6 +286,17 @@ def _table_values(
             raise MotionFormatError(f"row has {len(row)} cells but the header has {len(header)}", path, n)
         rows.append(row)
     return _numeric(rows, [n for n, _ in body], needed, header, path)
+
+
+def _loadtxt(lines: list[str], delimiter: str, needed: list[int]) -> np.ndarray | None:
+    """The ``needed`` columns of a table whose every cell is a number (NaN allowed), by numpy's C reader,
+    which costs a fraction of pandas' per-column frame; None when a cell is empty or not a number (pandas
+    and then the cell-by-cell path take those)."""
+    try:
+        return np.loadtxt(io.StringIO("\n".join(lines)), delimiter=delimiter, usecols=needed, ndmin=2,
+                          dtype=np.float64, comments=None)
+    except ValueError:
+        return None
 
 
 def _numeric(
