@@ -47,7 +47,7 @@ def horizontal_speed(points: np.ndarray, fps: float) -> np.ndarray:
     as ``np.gradient``), written out: planting asks for it a few dozen times per clip."""
     if len(points) < 2:
         return np.zeros(points.shape[:-1])
-    xz = points[..., [0, 2]]
+    xz = np.asarray(points[..., [0, 2]], dtype=np.float64)
     step = np.empty_like(xz)
     step[1:-1] = (xz[2:] - xz[:-2]) / 2.0
     step[0], step[-1] = xz[1] - xz[0], xz[-1] - xz[-2]
