@@ -20,7 +20,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from .errors import GaitwebError
-from .quaternions import quat_to_matrix
+from .quaternions import forward_chain, normalize_quaternions, quat_to_matrix
 from .skeleton import Skeleton
 
 if TYPE_CHECKING:  # scipy is imported where rotations are composed: reading and FK need numpy only
@@ -119,21 +119,19 @@ class Motion:
 
     @cached_property
     def _fk(self) -> tuple[np.ndarray, np.ndarray]:
-        """(global rotation matrices (F, J, 3, 3), world positions (F, J, 3)), vectorized over frames."""
-        local = quat_to_matrix(self.rotations)
-        t = self._translations()
-        parents = self.skeleton.parents
-        glob = np.empty_like(local)
-        pos = np.empty_like(t)
-        glob[:, 0] = local[:, 0]
-        pos[:, 0] = t[:, 0]
-        for j in range(1, self.skeleton.n_joints):
-            p = parents[j]
-            glob[:, j] = glob[:, p] @ local[:, j]
-            pos[:, j] = pos[:, p] + np.einsum("fab,fb->fa", glob[:, p], t[:, j])
-        glob.flags.writeable = False  # cached: a caller that wrote into them would corrupt every later read
+        """(global joint quaternions (F, J, 4), world positions (F, J, 3)), vectorized over frames; read-only
+        (cached: a caller that wrote into them would corrupt every later read)."""
+        glob, pos = forward_kinematics(self.skeleton, self.rotations, self.root_positions, self.local_translations)
+        glob.flags.writeable = False
         pos.flags.writeable = False
         return glob, pos
+
+    @cached_property
+    def _matrices(self) -> np.ndarray:
+        """Global rotation matrices (F, J, 3, 3), made from the cached quaternions only when asked for."""
+        matrices = quat_to_matrix(self._fk[0])
+        matrices.flags.writeable = False
+        return matrices
 
     def world_positions(self) -> np.ndarray:
         """World joint positions (F, J, 3) in metres. Computed once and returned read-only (copy to modify);
@@ -142,11 +140,20 @@ class Motion:
             return self.positions
         return self._fk[1]
 
+    def _require_rotations(self) -> None:
+        if self.rotations is None:
+            raise GaitwebError("a position-only motion has no joint rotations")
+
     def global_rotation_matrices(self) -> np.ndarray:
         """World orientation of every joint (F, J, 3, 3), read-only like :meth:`world_positions`; rotational
         motions only."""
-        if self.rotations is None:
-            raise GaitwebError("a position-only motion has no joint rotations")
+        self._require_rotations()
+        return self._matrices
+
+    def global_quaternions(self) -> np.ndarray:
+        """World orientation of every joint as unit quaternions (F, J, 4), read-only like
+        :meth:`world_positions`; rotational motions only."""
+        self._require_rotations()
         return self._fk[0]
 
     def joint(self, name: str) -> np.ndarray:
@@ -157,7 +164,7 @@ class Motion:
         """World positions (F, 3) of the BVH end sites, keyed by their joint."""
         if self.rotations is None:
             return {}
-        glob, pos = self._fk
+        glob, pos = self.global_rotation_matrices(), self.world_positions()
         return {j: pos[:, j] + glob[:, j] @ o for j, o in self.skeleton.end_sites.items()}
 
     # ------------------------------------------------------- walking frame
@@ -198,6 +205,20 @@ class Motion:
         return self.copy(rotations=cut(self.rotations), root_positions=cut(self.root_positions),
                          positions=cut(self.positions), local_translations=cut(self.local_translations),
                          tracking=cut(self.tracking))
+
+    def moved(self, offset: np.ndarray) -> Motion:
+        """The motion moved by a world translation ``offset`` (3,), its forward kinematics carried over
+        (shifted) where already computed instead of computed again."""
+        offset = np.asarray(offset, dtype=np.float64)
+        if self.positions is not None:
+            return self.copy(positions=self.positions + offset)
+        moved = self.copy(root_positions=self.root_positions + offset)
+        if "_fk" in self.__dict__:
+            glob, pos = self._fk
+            pos = pos + offset
+            pos.flags.writeable = False
+            moved.__dict__["_fk"] = (glob, pos)
+        return moved
 
     def transformed(self, rotation: Rotation, translation: np.ndarray | None = None) -> Motion:
         """The motion with the world rotated by ``rotation`` then moved by ``translation``."""
@@ -286,6 +307,17 @@ class Motion:
         kind = "rotational" if self.is_rotational else "positions"
         return (f"Motion({kind}, {self.n_frames} frames @ {self.fps:g} Hz, {self.skeleton.n_joints} joints, "
                 f"format={self.format!r}, warnings={len(self.warnings)})")
+
+
+def forward_kinematics(skeleton: Skeleton, rotations: np.ndarray, root: np.ndarray,
+                       local_translations: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """(global joint quaternions (F, J, 4), world positions (F, J, 3)) from local quaternions (F, J, 4), the
+    root path (F, 3) and the per-frame offsets from the parents (F, J, 3; default the skeleton's rest
+    offsets), vectorized over frames and over the joints of each level (``quaternions.forward_chain``):
+    the forward kinematics of motions and of phase cycles."""
+    local = normalize_quaternions(np.asarray(rotations, dtype=np.float64))
+    offsets = skeleton.offsets if local_translations is None else local_translations
+    return forward_chain(skeleton.parents, skeleton.levels, local, offsets, root)
 
 
 def joint_transforms(motion: Motion, rest_positions: np.ndarray) -> np.ndarray:

@@ -24,6 +24,7 @@ from motion.contacts import (
     contacts,
     foot_points,
     horizontal_speed,
+    low_height,
 )
 from motion.ik import two_bone_ik
 
@@ -80,7 +81,7 @@ def held_while_low(down: np.ndarray, points: np.ndarray, fps: float, height_tol:
     """A contact mask extended over the low, not yet swinging frames that follow it: once down, a foot
     point stays down until it rises or clearly swings (twice ``speed_tol``), so a blended foot that slides
     before lift-off is held rather than released at floor level."""
-    lingering = (points[:, 1] < np.nanpercentile(points[:, 1], 5) + height_tol) & \
+    lingering = (points[:, 1] < low_height(points[:, 1]) + height_tol) & \
         (horizontal_speed(points, fps) < 2 * speed_tol)
     runs, n = label(lingering | down)
     held = down.copy()
@@ -165,9 +166,7 @@ def on_floor(motion: Motion) -> Motion:
     rest = motion.skeleton.rest_positions()
     ends = [rest[j, 1] + o[1] for j, o in motion.skeleton.end_sites.items() if j in points]
     clearance = float(rest[points, 1].min() - min([rest[points, 1].min(), *ends]))
-    root = motion.root_positions.copy()
-    root[:, 1] += clearance - float(np.percentile(lowest, 5))
-    return motion.copy(root_positions=root)
+    return motion.moved(np.array([0.0, clearance - float(np.percentile(lowest, 5)), 0.0]))
 
 
 def plant_feet(motion: Motion, height_tol: float = HEIGHT_TOL, speed_tol: float = SPEED_TOL,

@@ -47,7 +47,7 @@ from motion.io import load_segments, save_bvh
 
 from .blend import blend_arrays, inverse_distance_weights
 from .cycle import PhaseCycle
-from .database import GaitDatabase, descriptor_distances, descriptor_scale, pairwise_distances
+from .database import GaitDatabase, descriptor_distances, descriptor_scale, nearest, pairwise_distances
 from .edit import Envelope, edit_cycle
 from .feet import HEIGHT_TOL, foot_skate, on_floor, plant_feet, stance_velocity_correction
 from .fidelity import query_fidelity
@@ -103,17 +103,20 @@ class DescriptorDistanceModel:
 
 @dataclass
 class Timer:
-    """Wall-clock seconds per named stage."""
+    """Wall-clock and CPU seconds (this process) per named stage; on a busy shared machine the CPU time
+    is the better estimate of the latency on an idle one."""
 
     stages: dict[str, float] = field(default_factory=dict)
+    cpu_stages: dict[str, float] = field(default_factory=dict)
 
     @contextmanager
     def stage(self, name: str):
-        start = time.perf_counter()
+        start, start_cpu = time.perf_counter(), time.process_time()
         try:
             yield
         finally:
             self.stages[name] = self.stages.get(name, 0.0) + time.perf_counter() - start
+            self.cpu_stages[name] = self.cpu_stages.get(name, 0.0) + time.process_time() - start_cpu
 
     @property
     def total(self) -> float:
@@ -238,9 +241,9 @@ def select(query: Query | np.ndarray, database: GaitDatabase, model: SimilarityM
     if dissimilar:
         return most_dissimilar(labels, probabilities, distances, gate, len(similar))
     if len(similar):
-        chosen, mode = similar[np.argsort(distances[similar], kind="stable")[:max_blend]], "similar"
+        chosen, mode = similar[nearest(distances[similar], max_blend)], "similar"
     else:
-        chosen, mode = np.argsort(distances, kind="stable")[:k_fallback], "fallback_nearest"
+        chosen, mode = nearest(distances, k_fallback), "fallback_nearest"
     return Selection(chosen, inverse_distance_weights(distances[chosen]), probabilities, distances, mode,
                      len(similar))
 
@@ -512,12 +515,14 @@ def synthesize(query: Motion | str | os.PathLike, database: GaitDatabase, model:
         "blend": [{"id": database.info[i]["id"], "weight": float(w), "probability_similar": float(chosen.probabilities[i]),
                    "distance": float(chosen.distances[i])} for i, w in zip(chosen.indices, chosen.weights, strict=True)],
         "similar_set": [{"id": database.info[i]["id"], "probability_similar": float(chosen.probabilities[i])}
-                        for i in np.flatnonzero(chosen.probabilities >= 0.5)][:100],
+                        for i in np.flatnonzero(chosen.probabilities >= 0.5)[:100]],
         "cycle": {"duration_s": cycle.duration_s, "stride_m": float(motion.meta["stride_m"]), "n_cycles": n_cycles,
                   "fps": fps},
         "proportions": proportions,
         "output": str(output) if output is not None else None,
         "timings_s": {**{k: round(v, 6) for k, v in timer.stages.items()}, "total": round(timer.total, 6)},
+        "cpu_timings_s": {**{k: round(v, 6) for k, v in timer.cpu_stages.items()},
+                          "total": round(sum(timer.cpu_stages.values()), 6)},
     }
     if targets is not None:
         report["fit"] = fit_info

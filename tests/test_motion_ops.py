@@ -28,6 +28,9 @@ def test_quaternion_helpers_agree_with_scipy(rotations):
     q = quat.quat_multiply(a.as_quat(), b.as_quat())
     assert np.allclose(Rotation.from_quat(q).as_matrix(), (a * b).as_matrix(), atol=1e-12)
     assert np.allclose(quat.quat_to_matrix(a.as_quat()), a.as_matrix(), atol=1e-12)
+    u, v = np.random.default_rng(1).normal(size=(2, 100, 3))
+    assert np.allclose(quat.cross(u, v), np.cross(u, v), atol=1e-12)
+    assert np.allclose(quat.quat_apply(a.as_quat(), v), a.apply(v), atol=1e-12)
     assert np.allclose(Rotation.from_quat(quat.quat_conjugate(a.as_quat())).as_matrix(), a.inv().as_matrix(), atol=1e-12)
     halfway = Rotation.from_quat(quat.nlerp(a.as_quat(), -b.as_quat(), 0.5))  # a sign flip is the same rotation
     assert np.allclose((halfway.inv() * a).magnitude(), (halfway.inv() * b).magnitude(), atol=1e-9)
@@ -58,6 +61,55 @@ def test_two_bone_ik_reaches_reachable_targets_and_keeps_the_foot(rotations):
     stretched = walk.copy(rotations=two_bone_ik(walk, *leg, far)).world_positions()
     reach = np.linalg.norm(stretched[:, leg[2]] - stretched[:, leg[0]], axis=1)
     assert np.allclose(reach, walk.skeleton.chain_length(leg[0], leg[2]), atol=1e-3)
+
+
+def scipy_two_bone_ik(motion, hip: int, knee: int, ankle: int, targets: np.ndarray) -> np.ndarray:
+    """The oracle: the straightforward form of the IK (scipy ``Rotation`` objects from the cached world
+    matrices), which ``two_bone_ik`` replaced with quaternion arrays for speed."""
+    sk = motion.skeleton
+    pos, glob = motion.world_positions(), motion.global_rotation_matrices()
+    a, b, c = pos[:, hip], pos[:, knee], pos[:, ankle]
+
+    def unit(v):
+        n = np.linalg.norm(v, axis=-1, keepdims=True)
+        return v / np.maximum(n, 1e-12), n[..., 0]
+
+    def angle(u, v):
+        return np.arccos(np.clip(np.sum(u * v, axis=-1), -1.0, 1.0))
+
+    (u_ab, l_ab), (u_cb, l_cb), (u_ac, _), (u_at, l_at) = unit(b - a), unit(b - c), unit(c - a), unit(targets - a)
+    l_at = np.clip(l_at, 0.02, l_ab + l_cb - 1e-4)
+    ac_ab_0, ba_bc_0, ac_at_0 = angle(u_ac, u_ab), angle(-u_ab, -u_cb), angle(u_ac, u_at)
+    ac_ab_1 = np.arccos(np.clip((l_cb ** 2 - l_ab ** 2 - l_at ** 2) / (-2 * l_ab * l_at), -1, 1))
+    ba_bc_1 = np.arccos(np.clip((l_at ** 2 - l_ab ** 2 - l_cb ** 2) / (-2 * l_ab * l_cb), -1, 1))
+    axis0, n0 = unit(np.cross(u_ac, u_ab))
+    axis0[n0 < 1e-6] = [-1.0, 0.0, 0.0]
+    axis1, n1 = unit(np.cross(u_ac, u_at))
+    axis1[n1 < 1e-12] = axis0[n1 < 1e-12]
+    r0 = Rotation.from_rotvec(axis0 * (ac_ab_1 - ac_ab_0)[:, None])
+    r1 = Rotation.from_rotvec(axis0 * (ba_bc_1 - ba_bc_0)[:, None])
+    r2 = Rotation.from_rotvec(axis1 * ac_at_0[:, None])
+    g_hip = r2 * r0 * Rotation.from_matrix(glob[:, hip])
+    g_knee = r2 * r0 * r1 * Rotation.from_matrix(glob[:, knee])
+    out = motion.rotations.copy()
+    out[:, hip] = (Rotation.from_matrix(glob[:, sk.parents[hip]]).inv() * g_hip).as_quat()
+    out[:, knee] = (g_hip.inv() * g_knee).as_quat()
+    out[:, ankle] = (g_knee.inv() * Rotation.from_matrix(glob[:, ankle])).as_quat()
+    return quat.normalize_quaternions(out)
+
+
+def test_two_bone_ik_gives_what_the_scipy_form_gives():
+    walk = generate_walker(11, duration_s=1.5)
+    for side in ("left", "right"):
+        leg = walk.skeleton.require(f"{side}_hip", f"{side}_knee", f"{side}_ankle")
+        offsets = np.random.default_rng(2).normal(0.0, 0.05, (walk.n_frames, 3))
+        targets = walk.world_positions()[:, leg[2]] + offsets
+        ours, oracle = two_bone_ik(walk, *leg, targets), scipy_two_bone_ik(walk, *leg, targets)
+        assert np.abs(np.abs(np.sum(ours * oracle, axis=-1)) - 1.0).max() < 1e-12  # same rotations (q ≡ −q)
+        assert np.all(np.sum(ours * walk.rotations, axis=-1) >= 0)  # in the input's hemisphere
+        moved = [walk.copy(rotations=r).world_positions() for r in (ours, oracle)]
+        assert np.abs(moved[0] - moved[1]).max() < 1e-12
+        assert np.abs(moved[0][:, leg[2]] - walk.world_positions()[:, leg[2]]).max() > 0.01  # it did move
 
 
 def test_contacts_and_the_flat_foot_of_a_walk():
@@ -121,3 +173,55 @@ def test_one_gender_vocabulary():
         AvatarAttributes(gender="other")
     with pytest.raises(Exception, match="female, male, neutral"):
         WalkerParams(gender="other")
+
+
+def test_contact_primitives_give_what_scipy_and_numpy_give():
+    from scipy.ndimage import binary_closing
+
+    from motion.contacts import close_short_gaps, horizontal_speed, low_height
+
+    rng = np.random.default_rng(5)
+    for n in (1, 2, 3, 10, 200):
+        mask = rng.random(n) < 0.6
+        assert np.array_equal(close_short_gaps(mask), binary_closing(mask, structure=np.ones(3), border_value=0) | mask)
+        heights = rng.normal(0.1, 0.05, n)
+        heights[rng.random(n) < 0.1] = np.nan
+        expected = np.nanpercentile(heights, 5) if not np.isnan(heights).all() else np.nan
+        assert np.isclose(low_height(heights), expected, rtol=0, atol=1e-15, equal_nan=True)
+    points = rng.normal(size=(50, 4, 3))
+    expected = np.linalg.norm(np.gradient(points[..., [0, 2]], axis=0), axis=-1) * 60.0
+    assert np.abs(horizontal_speed(points, 60.0) - expected).max() < 1e-12
+    assert horizontal_speed(points[:2], 60.0).shape == (2, 4)
+
+
+def test_forward_kinematics_gives_what_the_joint_by_joint_matrix_chain_gives():
+    from motion.motion import forward_kinematics
+
+    walk = generate_walker(6, duration_s=1.0)
+    rng = np.random.default_rng(4)
+    shifted = walk.copy(local_translations=walk.skeleton.offsets + rng.normal(0, 0.01, (walk.n_frames,) + walk.skeleton.offsets.shape))
+    for motion in (walk, shifted):
+        local = Rotation.from_quat(motion.rotations.reshape(-1, 4)).as_matrix().reshape(motion.n_frames, -1, 3, 3)
+        t = motion._translations()
+        glob, pos = np.empty_like(local), np.empty_like(t)
+        glob[:, 0], pos[:, 0] = local[:, 0], t[:, 0]
+        for j in range(1, motion.skeleton.n_joints):  # the oracle: one joint at a time
+            p = motion.skeleton.parents[j]
+            glob[:, j] = glob[:, p] @ local[:, j]
+            pos[:, j] = pos[:, p] + np.einsum("fab,fb->fa", glob[:, p], t[:, j])
+        assert np.abs(motion.copy().world_positions() - pos).max() < 1e-12
+        assert np.abs(motion.copy().global_rotation_matrices() - glob).max() < 1e-12
+        quats, _ = forward_kinematics(motion.skeleton, motion.rotations, motion.root_positions, motion.local_translations)
+        assert np.abs(Rotation.from_quat(quats.reshape(-1, 4)).as_matrix().reshape(glob.shape) - glob).max() < 1e-12
+
+
+def test_a_moved_motion_carries_its_kinematics_and_they_match_a_fresh_computation():
+    walk = generate_walker(8, duration_s=1.0)
+    walk.world_positions()
+    moved = walk.moved(np.array([0.1, -0.02, 0.3]))
+    fresh = moved.copy()
+    assert "_fk" in moved.__dict__ and "_fk" not in fresh.__dict__
+    assert np.abs(moved.world_positions() - fresh.world_positions()).max() < 1e-12
+    assert np.abs(moved.root_positions - walk.root_positions - [0.1, -0.02, 0.3]).max() < 1e-15
+    quats = Rotation.from_quat(walk.global_quaternions().reshape(-1, 4)).as_matrix()
+    assert np.abs(quats.reshape(walk.global_rotation_matrices().shape) - walk.global_rotation_matrices()).max() < 1e-12
