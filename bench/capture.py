@@ -59,6 +59,7 @@ AVATARS = [dict(zip(AVATAR_FIELDS, values, strict=True)) for values in (  # one 
     (1.70, 0.5, "female", "#f1c27d", "#a0522d", "#f1c40f", "#1f3a93", "#111111"),
 )]
 COLOURS = ("skin", "hair", "top", "bottom", "shoes")
+SPEED_VIDEO = DATA / "video" / "sports2d_side.mp4"   # real, 1280×720, 30 fps, 13.4 s
 VIEWS = [("side", "fixed"), ("side", "pan"), ("three-quarter", "fixed"), ("three-quarter", "pan")]
 
 
@@ -158,19 +159,37 @@ def _cpu_s() -> float:
     return own.ru_utime + own.ru_stime + children.ru_utime + children.ru_stime
 
 
+def _timed(work) -> tuple[object, float, float]:
+    """``work()``'s result, wall seconds and CPU seconds (see :func:`_cpu_s`)."""
+    wall, cpu = time.perf_counter(), _cpu_s()
+    result = work()
+    return result, time.perf_counter() - wall, _cpu_s() - cpu
+
+
 def speed(video: Path) -> dict:
     """Frames per second (wall clock and per CPU-second, since other jobs share this machine) of reading the
-    frames alone and of the whole capture, in the same process."""
+    frames alone and of the whole capture (decode, pose, rebuild), in the same process. The capture is run
+    twice: the first run includes importing the pose model (a fixed cost per process, about 1.2 CPU-s, most
+    of it mediapipe importing matplotlib), the second is the rate a longer video or a second video gets."""
     info = probe_video(video)
-    wall, cpu = time.perf_counter(), _cpu_s()
-    n = sum(1 for _ in iter_frames(info))
-    read_s, read_cpu = time.perf_counter() - wall, _cpu_s() - cpu
-    wall, cpu = time.perf_counter(), _cpu_s()
-    track = track_pose(video)
-    track_to_motions(track)
-    capture_s, capture_cpu = time.perf_counter() - wall, _cpu_s() - cpu
-    return {"frames": n, "read_fps": n / read_s, "capture_fps": n / capture_s, "read_fps_cpu": n / read_cpu,
-            "capture_fps_cpu": n / capture_cpu, "load_average": os.getloadavg()[0], "cpus": os.cpu_count()}
+    n, read_s, read_cpu = _timed(lambda: sum(1 for _ in iter_frames(info)))
+    figures = {"video": video.name, "size": f"{info.width}×{info.height}", "video_frames": len(info.times),
+               "frames": n, "read_fps": n / read_s, "read_fps_cpu": n / read_cpu}
+    for run in ("first", "again"):
+        _, capture_s, capture_cpu = _timed(lambda: track_to_motions(track_pose(video)))
+        figures[f"capture_fps_{run}"] = len(info.times) / capture_s
+        figures[f"capture_fps_cpu_{run}"] = len(info.times) / capture_cpu
+    return {**figures, "load_average": os.getloadavg()[0], "cpus": os.cpu_count()}
+
+
+def print_speed(figures: dict) -> None:
+    """One line of :func:`speed`'s figures (rates in video frames per second, posed frames for reading)."""
+    print(f"speed on {figures['video']} ({figures['video_frames']} frames {figures['size']}): reading "
+          f"alone {figures['read_fps']:.1f} frames/s ({figures['read_fps_cpu']:.1f} per CPU-second); whole capture "
+          f"{figures['capture_fps_first']:.1f} frames/s ({figures['capture_fps_cpu_first']:.1f} per CPU-second) "
+          f"first in the process, {figures['capture_fps_again']:.1f} frames/s "
+          f"({figures['capture_fps_cpu_again']:.1f} per CPU-second) again; load average "
+          f"{figures['load_average']:.1f} on {figures['cpus']} CPUs", flush=True)
 
 
 def _fmt(x: float, pct: bool = False) -> str:
@@ -184,10 +203,18 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--quick", action="store_true", help="2 walks × side views only")
     parser.add_argument("--work", type=Path, default=Path("/tmp/gaitweb-capture-bench"))
     parser.add_argument("--json", type=Path, default=None, help="also write the rows here")
+    parser.add_argument("--speed", type=Path, nargs="*", default=None, metavar="VIDEO",
+                        help="only the speed figures, on these videos (default: the first case's render and the "
+                             "shared 720p real clip)")
     args = parser.parse_args(argv)
     if not MOCAP.is_dir():
         sys.exit(f"shared data not found at {MOCAP}")
     args.work.mkdir(parents=True, exist_ok=True)
+    speed_videos = args.speed or [args.work / f"{cases(args.quick)[0][0].name}.mp4", SPEED_VIDEO]
+    if args.speed is not None:
+        for video in speed_videos:
+            print_speed(speed(video))
+        return
     rows = []
     for case, seconds in cases(args.quick):
         case = Case(case.name, _cut(case.motion_path, seconds, args.work), case.avatar, case.view, case.camera)
@@ -221,11 +248,9 @@ def main(argv: list[str] | None = None) -> None:
     reid = reidentification(rows)
     print(f"\nrank-1 re-identification among {len(WALKS) if not args.quick else 2} walks: side {reid['side']:.2f}, "
           f"oblique {reid['oblique']:.2f} (chance {reid['chance']:.2f})")
-    figures = speed(args.work / f"{rows[0]['case']}.mp4")
-    print(f"speed on {figures['frames']} frames 1280×720: reading alone {figures['read_fps']:.1f} frames/s "
-          f"({figures['read_fps_cpu']:.1f} per CPU-second), whole capture {figures['capture_fps']:.1f} frames/s "
-          f"({figures['capture_fps_cpu']:.1f} per CPU-second; {figures['capture_fps'] / figures['read_fps']:.2f}× "
-          f"the reading baseline); load average {figures['load_average']:.1f} on {figures['cpus']} CPUs")
+    figures = [speed(video) for video in speed_videos]
+    for line in figures:
+        print_speed(line)
     if args.json:
         clean = [{k: (v.tolist() if isinstance(v, np.ndarray) else v) for k, v in r.items()} for r in rows]
         args.json.write_text(json.dumps({"rows": clean, "reid": reid, "speed": figures}, indent=1))

@@ -139,7 +139,7 @@ def sample_colours(track: PoseTrack, video: str | os.PathLike) -> tuple[dict[str
     attributes = ("skin", "hair", "top", "bottom", "shoes")
     located = {a: _points(track, frames, a) for a in attributes}
     samples: dict[str, list[np.ndarray]] = {a: [] for a in attributes}
-    for index, frame in enumerate(iter_frames(probe_video(video))):
+    for index, frame in enumerate(iter_frames(probe_video(video), track.frame_step)):
         if index not in wanted:
             continue
         k = wanted[index]

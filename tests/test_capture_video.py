@@ -12,7 +12,15 @@ import numpy as np
 import pytest
 
 from motion.cycles import find_cycles
-from motion.formats.video import capture_document, iter_frames, phase_shifts, probe_video, write_capture_json
+from motion.formats.video import (
+    capture_document,
+    iter_frames,
+    phase_shifts,
+    probe_video,
+    read_ahead,
+    track_pose,
+    write_capture_json,
+)
 from motion.io import detect_format, load, load_segments
 from motion.monocular import _NAMES, _skeleton, find_turns, leg_label_flips, stance_travel
 from motion.motion import Motion
@@ -114,6 +122,30 @@ def test_variable_frame_rate_keeps_each_frame_at_its_own_time(tmp_path):
     steps = np.diff(info.times)
     assert len(info.times) == 24 == sum(1 for _ in iter_frames(info))
     assert np.allclose(steps[:15], 1 / 30, atol=1e-3) and np.allclose(steps[15:], 1 / 15, atol=1e-3)
+
+
+@needs_ffmpeg
+def test_a_60_fps_video_posed_at_30_hz_keeps_each_frame_at_its_own_time(tmp_path):
+    video = tmp_path / "count.mkv"
+    # frame n has grey level 4 n, so a kept frame tells which one it is
+    _make_video(video, lavfi="nullsrc=s=64x48:r=60:d=1,format=gray,geq=lum='4*N'")
+    info = probe_video(video)
+    assert info.frame_step(25.0) == 2 and info.frame_step(None) == 1 and len(info.times) == 60
+    every = np.array([f.mean() for f in iter_frames(info)])
+    halved = np.array([f.mean() for f in read_ahead(iter_frames(info, 2))])
+    assert np.allclose(halved, every[::2], atol=0.5) and not np.allclose(halved, every[1::2], atol=0.5)
+    pytest.importorskip("mediapipe")
+    track = track_pose(video, pose_rate_hz=25.0)
+    assert track.frame_step == 2 and track.n_frames == 30
+    assert np.allclose(track.times, info.times[::2]) and np.allclose(np.diff(track.times), 1 / 30, atol=1e-3)
+    assert np.allclose(track.brightness, every[::2], atol=1.0)   # the frame posed at each time is that time's
+
+
+@needs_ffmpeg
+def test_a_30_fps_video_keeps_every_frame_at_25_hz(tmp_path):
+    video = tmp_path / "plain.mp4"
+    _make_video(video)
+    assert probe_video(video).frame_step(25.0) == 1
 
 
 def test_a_video_extension_is_a_video_and_a_broken_one_a_clear_error(tmp_path):

@@ -16,6 +16,8 @@ import os
 import shutil
 import subprocess
 import warnings
+from collections.abc import Iterator
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
 from os import PathLike
 from pathlib import Path
@@ -29,6 +31,7 @@ from ..names import MEDIAPIPE_POSE_LANDMARKS
 
 VIDEO_EXTENSIONS = (".mp4", ".mov", ".webm", ".avi", ".m4v", ".mkv")
 MAX_SIDE = 960           # frames are scaled down to this long side before pose estimation (speed)
+SCALE_FILTER = "area"    # ffmpeg's scaler for that
 MOTION_GRID = (72, 128)  # grey thumbnails (rows, cols) on which camera motion is measured
 MIN_VISIBILITY = 0.5     # MediaPipe visibility from which a landmark counts as seen
 
@@ -52,6 +55,19 @@ class VideoInfo:
         factor = min(1.0, MAX_SIDE / max(self.width, self.height))
         return (max(2, int(round(self.width * factor / 2)) * 2), max(2, int(round(self.height * factor / 2)) * 2))
 
+    def frame_step(self, rate_hz: float | None) -> int:
+        """Every how many frames one is kept so that at least ``rate_hz`` remain (rate from the median frame
+        interval: 60 fps at 25 Hz → every 2nd, 30 Hz left); 1 (every frame) for None."""
+        if rate_hz is None:
+            return 1
+        if not rate_hz > 0:
+            raise GaitwebError(f"pose rate {rate_hz:g} Hz must be positive")
+        if self.times is not None and len(self.times) > 1:
+            rate = 1.0 / max(float(np.median(np.diff(self.times))), 1e-6)
+        else:
+            rate = self.nominal_fps
+        return max(1, int(rate // rate_hz))
+
 
 @dataclass
 class PoseTrack:
@@ -61,7 +77,8 @@ class PoseTrack:
     ``world`` (F, 33, 3): MediaPipe's metric "world" landmarks (centred between the hips, camera axes:
     x right, y down, z away from the camera); NaN where no person was found (``found`` False).
     ``brightness`` (F,) mean luma 0–255; ``thumbnails`` (F, 72, 128) grey frames for measuring camera motion
-    (see :func:`phase_shifts`).
+    (see :func:`phase_shifts`). ``frame_step``: frame k of the track is frame k × frame_step of the video
+    (1 unless the pose rate was lowered, see :func:`track_pose`).
     """
 
     source: str
@@ -74,6 +91,7 @@ class PoseTrack:
     thumbnails: np.ndarray
     landmarks: tuple[str, ...] = MEDIAPIPE_POSE_LANDMARKS
     warnings: list[str] = field(default_factory=list)
+    frame_step: int = 1
 
     @property
     def n_frames(self) -> int:
@@ -146,15 +164,17 @@ def probe_video(path: str | PathLike) -> VideoInfo:
     return VideoInfo(path, width, height, rotation % 360, times, fps, tuple(notes))
 
 
-def iter_frames(info: VideoInfo):
+def iter_frames(info: VideoInfo, step: int = 1) -> Iterator[np.ndarray]:
     """Yield the video's frames as (height, width, 3) uint8 RGB arrays at :attr:`VideoInfo.scaled_size`,
-    rotated upright, every decoded frame once (no duplication or dropping to a nominal rate)."""
+    rotated upright, every decoded frame once (no duplication or dropping to a nominal rate), or with
+    ``step`` > 1 every step-th of them in presentation order (frames 0, step, 2 step, …)."""
     import imageio_ffmpeg
 
     width, height = info.scaled_size
+    select = f"select=not(mod(n\\,{step}))," if step > 1 else ""
     cmd = [imageio_ffmpeg.get_ffmpeg_exe(), "-v", "error", "-nostdin", "-i", str(info.path), "-map", "0:v:0",
-           "-fps_mode", "passthrough", "-vf", f"scale={width}:{height}:flags=area", "-f", "rawvideo",
-           "-pix_fmt", "rgb24", "-"]
+           "-fps_mode", "passthrough", "-vf", f"{select}scale={width}:{height}:flags={SCALE_FILTER}", "-f",
+           "rawvideo", "-pix_fmt", "rgb24", "-"]
     frame_bytes = width * height * 3
     with subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE) as proc:
         try:
@@ -169,6 +189,22 @@ def iter_frames(info: VideoInfo):
             proc.kill()
     if proc.returncode not in (0, -9) and error:
         raise MotionFormatError(f"video decoding failed: {error.splitlines()[-1]}", info.path)
+
+
+def read_ahead(frames: Iterator[np.ndarray]) -> Iterator[np.ndarray]:
+    """The same frames, each next one fetched in a thread while the caller works on the current one: the
+    pipe from ffmpeg holds less than a frame, so without this ffmpeg decodes only while the pose model
+    waits; with it, decoding runs on the second core in parallel with the model."""
+    with ThreadPoolExecutor(max_workers=1, thread_name_prefix="decode") as pool:
+        try:
+            pending = pool.submit(next, frames, None)
+            while (frame := pending.result()) is not None:
+                pending = pool.submit(next, frames, None)
+                yield frame
+        finally:
+            if not pending.cancel():
+                pending.exception()  # let the fetch in flight finish before the decoder is closed
+            frames.close()
 
 
 def _pose_model():
@@ -216,20 +252,25 @@ def phase_shifts(thumbnails: np.ndarray, ignore: np.ndarray | None = None) -> np
     return np.vstack([[0.0, 0.0], np.stack([dx, dy], axis=1).astype(float)])
 
 
-def track_pose(path: str | PathLike, *, progress: bool = False) -> PoseTrack:
-    """Run the pose model over every frame of a video (a tqdm bar with ``progress``)."""
+def track_pose(path: str | PathLike, *, progress: bool = False, pose_rate_hz: float | None = None) -> PoseTrack:
+    """Run the pose model over every frame of a video (a tqdm bar with ``progress``), or with
+    ``pose_rate_hz`` over every k-th frame that keeps at least that rate (:meth:`VideoInfo.frame_step`).
+
+    Posing a 60 fps video at 30 Hz halves the cost, but it is not the default: the model's tracking region
+    follows the legs less closely at 30 Hz (docs/capture.md: the one 60 fps clip lost its one clean cycle)."""
     info = probe_video(path)
+    step = info.frame_step(pose_rate_hz)
     width, height = info.scaled_size
     model = _pose_model()
     image, world, brightness, thumbs = [], [], [], []
     empty = np.full((len(MEDIAPIPE_POSE_LANDMARKS), 3), np.nan)
-    total = len(info.times) if info.times is not None else None
+    wanted = info.times[::step] if info.times is not None else None
     from tqdm import tqdm
 
-    with model, tqdm(total=total, unit="frame", desc=f"capture {info.path.name}", disable=not progress,
-                     leave=False) as bar, warnings.catch_warnings():
+    with model, tqdm(total=None if wanted is None else len(wanted), unit="frame", desc=f"capture {info.path.name}",
+                     disable=not progress, leave=False) as bar, warnings.catch_warnings():
         warnings.simplefilter("ignore", UserWarning)  # protobuf's deprecation notes, once per process
-        for frame in iter_frames(info):
+        for frame in read_ahead(iter_frames(info, step)):
             result = model.process(frame)
             if result.pose_landmarks is None:
                 image.append(empty)
@@ -244,14 +285,14 @@ def track_pose(path: str | PathLike, *, progress: bool = False) -> PoseTrack:
     if n == 0:
         raise MotionFormatError("the video has no decodable frame", info.path)
     notes = list(info.warnings)
-    times = info.times
+    times = wanted
     if times is None or len(times) != n:
         if times is not None:
             notes.append(f"{len(times)} timestamps for {n} decoded frames: frames timed at the nominal "
                             f"{info.nominal_fps:g} Hz")
         if not info.nominal_fps > 0:
             raise MotionFormatError("the video gives neither frame timestamps nor a frame rate", info.path)
-        times = np.arange(n) / info.nominal_fps
+        times = np.arange(n) * step / info.nominal_fps
     image_arr = np.asarray(image, dtype=np.float64)
     return PoseTrack(
         source=str(info.path),
@@ -263,6 +304,7 @@ def track_pose(path: str | PathLike, *, progress: bool = False) -> PoseTrack:
         brightness=np.asarray(brightness),
         thumbnails=np.stack(thumbs),
         warnings=notes,
+        frame_step=step,
     )
 
 
@@ -316,4 +358,4 @@ def _json_default(value):
 
 
 __all__ = ["capture_document", "write_capture_json", "VIDEO_EXTENSIONS", "PoseTrack", "VideoInfo", "iter_frames", "phase_shifts", "probe_video",
-           "read_video", "track_pose"]
+           "read_ahead", "read_video", "track_pose"]
