@@ -47,6 +47,12 @@ SCALE_SMOOTH_S = 0.5         # σ of the smoothing of the image → metres scale
 MAX_FOOT_SPEED = 3.0         # m/s relative to the pelvis; faster is a label glitch (clipped)
 STANCE_SMOOTH_S = 0.04       # σ of the smoothing of the feet's velocities relative to the pelvis
 VIEWS = ("auto", "side", "oblique", "front")
+# Without --height the metric scale is the pose model's own: a prior, not a measurement (bench/capture.py:
+# 1.57–1.63 m for avatars 1.55–1.88 m tall). A video fixes a scene only up to scale; the one metric it holds
+# is time, and the walk's timing does not measure size either (bench/height_rulers.py: cadence and relative
+# stride give the leg length worse than a constant). So the capture says so.
+UNMEASURED_HEIGHT = ("height not given: the scale is the pose model's typical one ({:.2f} m tall), not measured "
+                     "(people 1.55–1.88 m tall came out 1.57–1.63 m); give --height for metric strides and speed")
 # Stature from segment lengths (Drillis & Contini's fractions of height H): hip→ankle 0.491 H,
 # hip→shoulder 0.288 H, shoulder→ear 0.110 H; the rest (ankle height, ear→vertex) is the remaining 0.111 H.
 STATURE_SHARE = 0.491 + 0.288 + 0.110
@@ -407,6 +413,8 @@ def track_to_motions(track, *, height: float | None = None, view: str = "auto") 
     messages = [*track.warnings, *messages]
     model_stature = stature(track.world[track.found], track)
     scale = 1.0 if height is None else height / model_stature
+    if height is None:
+        messages.append(UNMEASURED_HEIGHT.format(model_stature))
     person_height = model_stature * scale
     luma = float(np.median(track.brightness))
     if luma < DARK_LUMA:

@@ -45,7 +45,7 @@ class CaptureResult:
         lines = [f"{self.source}: person found in {seen} of {self.track.n_frames} frames, "
                  f"{len(self.motions)} stretch(es), {sum(m.n_frames for m in self.motions)} frames at "
                  f"{self.motions[0].fps:.3g} Hz",
-                 f"  height {c['height_m']:.2f} m ({'given' if c['height_given'] else 'estimated'}), "
+                 f"  height {c['height_m']:.2f} m ({'given' if c['height_given'] else 'not given: the model prior'}), "
                  f"view {c['view']} ({c['view_angle_deg']:.0f}° from the camera axis)"]
         turns = [t for m in self.motions for t in m.meta["capture"]["turns"]]
         if turns:

@@ -106,7 +106,8 @@ def check_command() -> None:
 @click.option("-o", "--output", type=click.Path(dir_okay=False), required=True,
               help="walk .json to write (the Kinect JSON form: walker frame, metres, Y up)")
 @click.option("--height", type=click.FloatRange(0.5, 2.5), default=None,
-              help="the person's height in metres (default: estimated from the video)")
+              help="the person's height in metres (recommended: without it the scale is the pose model's "
+                   "typical one, not measured)")
 @click.option("--view", type=click.Choice(["auto", "side", "oblique", "front"]), default="auto", show_default=True,
               help="how the camera sees the walk")
 @click.option("--avatar", type=click.Path(dir_okay=False), default=None,

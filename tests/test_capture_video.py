@@ -209,6 +209,25 @@ def test_real_side_view_gives_a_walk_every_command_reads(tmp_path, shared_data, 
     assert 0.6 <= speed <= 2.0   # a walk, in metres per second
 
 
+def test_without_a_height_the_capture_says_its_scale_is_not_measured(shared_data):
+    pytest.importorskip("mediapipe")
+    from motion.monocular import track_to_motions
+
+    track = track_pose(shared_data / "video" / "sarweshshah_side.mp4")
+    guessed, given = track_to_motions(track)[0], track_to_motions(track, height=1.90)[0]
+    assert any("height not given" in w and "--height" in w for w in guessed.warnings)
+    assert not any("height not given" in w for w in given.warnings)
+    assert not guessed.meta["capture"]["height_given"] and given.meta["capture"]["height_m"] == 1.90
+
+    def leg(motion: Motion) -> float:
+        p, at = motion.positions, motion.skeleton.names.index
+        return float(np.nanmedian(np.linalg.norm(p[:, at("left_hip")] - p[:, at("left_knee")], axis=1)
+                                  + np.linalg.norm(p[:, at("left_knee")] - p[:, at("left_ankle")], axis=1)))
+
+    # the given height scales the whole body (and with it strides and speed), the model's stature to 1.90 m
+    assert leg(given) / leg(guessed) == pytest.approx(1.90 / guessed.meta["capture"]["model_stature_m"], rel=0.01)
+
+
 @pytest.mark.slow
 def test_real_walk_with_a_turn_keeps_both_passes(shared_data, tmp_path):
     pytest.importorskip("mediapipe")
