@@ -12,9 +12,11 @@ each video (with the avatar's height given) and is compared with the walk as the
 2. Height estimated when not given (goal: within 5 %) and the avatar's colours sampled from the video
    (ΔE CIE76 in Lab against the attributes it was rendered with; goal ≤ 12).
 3. Speed: video frames per second of the whole capture (decode, pose, rebuild) at 720p against reading the
-   frames alone in the same process (goal ≥ 15 frames/s), by the wall clock and per CPU-second (this process
-   and its ffmpeg children). The load average is printed: on a shared 2-core machine other jobs slow every
-   wall-clock figure.
+   frames alone in the same process (goal ≥ 15 frames/s), by the wall clock and per CPU-second (this process,
+   its decoding thread and its ffmpeg children), on the first case's render (135 frames) and the shared real
+   720p clip (401 frames); each capture twice, since the first in a process also imports the pose model.
+   The load average is printed: on a shared 2-core machine other jobs slow every wall-clock figure.
+   ``--speed [VIDEO ...]`` prints only these figures.
 
 Rendered videos and pose tracks are kept in --work (default /tmp/gaitweb-capture-bench) and reused.
 """
