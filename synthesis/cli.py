@@ -123,7 +123,7 @@ def family(query, database_dir, model_path, count, epsilon, seed, n_cycles, outp
                  if "median_pairwise" in kin else "")
     click.echo(f"{folder}: {len(motions)} members, spread {spread['family_median_pairwise']:.2f} = "
                f"{spread['share_of_database']:.2f} of the database's {spread['database_median_pairwise']:.2f}"
-               f"{kinematic}; all nearer the query than the median walk: {report['all_nearer_than_median_walk']}")
+               f"{kinematic}; all nearer the query than the median walk: {report['all_nearer_query_than_median_walk']}")
 
 
 @click.command()

@@ -269,7 +269,7 @@ def family_report(members: list[Member], f_query: np.ndarray, database: GaitData
         "query_to_nearest_database_walk": float(d_db.min()),
         "query_to_median_database_walk": float(np.median(d_db)),
         "distance_units": "gait features (synthesis.fit) standardized by the database's spread",
-        "all_nearer_than_median_walk": bool(np.all(to_query < np.median(d_db))),
+        "all_nearer_query_than_median_walk": bool(np.all(to_query < np.median(d_db))),
         "model": gate.as_dict(),
         "pairwise_distances": squareform(condensed).round(6).tolist() if condensed.size else [[0.0]],
         "min_pairwise_distance": float(condensed.min()) if condensed.size else None,

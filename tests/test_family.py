@@ -46,7 +46,7 @@ def test_family_spread_follows_epsilon_and_members_stay_near_the_query(populatio
         shares[epsilon] = spread["share_of_database"]
         assert 0.5 * epsilon <= spread["share_of_database"] <= 2.0 * epsilon, spread
         assert report["all_distinct"] and spread["family_min_pairwise"] > 0.05 * spread["database_median_pairwise"]
-        assert report["all_nearer_than_median_walk"]
+        assert report["all_nearer_query_than_median_walk"]
         for member in report["members"]:
             w = np.asarray(member["weights"])
             assert w.min() >= 0 and w.sum() == pytest.approx(1.0, abs=1e-5)
@@ -105,6 +105,6 @@ def test_family_of_eight_from_the_shared_real_walks_with_a_trained_model(shared_
     assert len(motions) == 8
     spread = report["spread"]
     assert 0.15 <= spread["share_of_database"] <= 0.6, spread
-    assert report["all_nearer_than_median_walk"]
+    assert report["all_nearer_query_than_median_walk"]
     kinematic = report["kinematic_spread"]
     assert kinematic["median_pairwise"] > 0.15 * kinematic["database_median_pairwise"], kinematic
