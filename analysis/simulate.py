@@ -6,16 +6,21 @@ The model (every symbol is a field of `ParticipantModel`):
    gait database). A gait has a hidden perceptual embedding ``e``: the z-scored style parameters of a
    procedural walker (`motion.walker.WalkerParams`, body proportions left out because the videos show
    every motion on the participant's own avatar; stride as a share of height), scaled by the per-
-   parameter perceptual ``weights`` (W) and by 1/√k — or, with ``source="latent"``, a standard normal
-   vector in ``latent_dims`` dimensions.
+   parameter perceptual ``weights`` (W, default `PERCEPTUAL_WEIGHTS`) and by 1/√k — or, with
+   ``source="latent"``, a standard normal vector in ``latent_dims`` dimensions.
 2. **Who judges whom.** Participant p judges ``gaits_per_gender`` other gaits of their own gender,
    drawn without replacement, each on a screen with their own gait on a random side.
-3. **Perceived distance.** d̃(p, j) = ‖W(e_p − e_j)‖ + ε with trial noise ε ~ N(0, ``distance_noise`` · σ_d),
-   σ_d the spread (sd) of the distances over all same-gender pairs.
-4. **Answer.** The recoded latent η = ``slope`` · s_p · (θ − d̃) / σ_d, θ the ``threshold_quantile``
-   quantile of the same-gender distances: near gaits push towards 7 (reference accepted as own), far
-   ones towards 1. The participant-specific sensitivity s_p ~ LogNormal(0, ``sensitivity_sd``) makes
-   some judges more decided than others, so p→j and j→p differ (asymmetry).
+3. **Perceived distance.** d(p, j) = ‖S_p (e_p − e_j)‖ with the judge's own-gait salience
+   S_p = diag(1 + ``self_salience`` · |z_p|) / (1 + ``self_salience`` · √(2/π)), z_p the judge's own
+   z-scored embedding: what is unusual in one's own walk is what one looks for in the avatar. The trial's
+   perceived distance is d̃ = d + ε, ε ~ N(0, ``distance_noise`` · σ_d), σ_d the spread (sd) of d over all
+   ordered same-gender pairs.
+4. **Answer.** The recoded latent η = ``slope`` · s_p · (θ_p − d̃) / σ_d, with θ_p = θ + c_p σ_d: θ the
+   ``threshold_quantile`` quantile of d over the same-gender pairs, c_p ~ N(0, ``criterion_sd``) the
+   judge's own criterion (signal detection theory: observers differ in how much difference they still
+   accept). Near gaits push towards 7 (reference accepted as own), far ones towards 1. The participant-
+   specific sensitivity s_p ~ LogNormal(0, ``sensitivity_sd``) makes some judges more decided than others,
+   so p→j and j→p differ (asymmetry; salience and criterion add to it).
    On the screen the latent is +η with the own gait on the left and −η on the right, minus the
    participant's side bias b_p ~ N(``side_bias``, ``side_bias_sd``) (b > 0 pulls towards "Left much
    better"). The raw screen value follows an ordered logit with ``cutpoints``: P(raw ≤ k) = σ(c_k − L).
@@ -25,6 +30,31 @@ The model (every symbol is a field of `ParticipantModel`):
 6. **Response time.** log t ~ N(log ``rt_median_s`` − ``rt_speedup`` · |L|, ``rt_sd_log``): clear
    differences are answered faster. ``answered_at`` follows from one session per participant, each
    pair's videos (``video_s``) before its Q1 answer, then Q2.
+
+Why unequal weights, own-gait salience and individual criteria (the defaults since issue 11; before,
+every parameter weighed 1 and every judge shared θ, which makes a plain distance threshold on the style
+parameters the judges' own rule, so no learned pair model could beat it except by chance):
+
+* One population sd of a parameter is not equally visible. A sd of stance fraction is 1.5 % of the cycle
+  (~16 ms), of asymmetry 3 %; a sd of arm swing is 8° of shoulder range, of trunk lean 2°. Observers who
+  recognize friends from point-light walkers name speed, rhythm, arm swing, bounciness and step length as
+  their cues (Cutting & Kozlowski 1977, *Bull. Psychon. Soc.* 9:353); gender and identity judgements rest
+  on dynamic cues such as the lateral sway of hips and shoulders (Mather & Murdoch 1994, *Proc. R. Soc. B*
+  258:273; Troje 2002, *J. Vision* 2:371), and kinematics carry identity beyond body structure (Troje,
+  Westhoff & Lavrov 2005, *Percept. Psychophys.* 67:667). `PERCEPTUAL_WEIGHTS` puts those parameters in a
+  high tier, the visible but secondary ones in a middle tier, and the ones whose population spread is a
+  few milliseconds or degrees in a low tier. The tiers are an ordinal modelling choice motivated by these
+  studies, not weights estimated from them.
+* People recognize their own walk from point-light displays (Beardsworth & Buckner 1981, *Bull. Psychon.
+  Soc.* 18:19; Loula et al. 2005, *J. Exp. Psychol. Hum. Percept. Perform.* 31:210; Jokisch, Daum & Troje
+  2006, *Perception* 35:911), so a judge compares the avatar with their own gait, not with an average one:
+  own-gait salience (step 3).
+* Observers differ in response criterion as well as sensitivity (signal detection theory; Green & Swets
+  1966): the per-judge criterion c_p (step 4).
+
+`equal_perception` restores the earlier equal-weight judges (no salience, one criterion), the case where
+nothing can beat the distance threshold on the style parameters; `selective_perception` is the other
+extreme (judges who see only some parameters).
 
 The answers come out as the study stores them (raw screen value + own_side, in the tidy responses CSV
 of docs/responses-csv.md); the hidden quantities are kept apart in ``SimulatedStudy.truth``.
@@ -40,7 +70,6 @@ from pathlib import Path
 
 import numpy as np
 import pandas as pd
-from scipy.spatial.distance import pdist
 from scipy.special import expit
 
 from motion.errors import GaitwebError
@@ -55,6 +84,17 @@ PERCEPTUAL_PARAMETERS = (
     "pelvis_obliquity_deg", "thorax_rotation_deg", "trunk_lean_deg", "lateral_sway_m", "head_bob_deg",
     "asymmetry",
 )
+PERCEPTUAL_TIERS: dict[float, tuple[str, ...]] = {
+    1.0: ("cadence_steps_s", "stride_ratio", "arm_swing_deg", "lateral_sway_m", "trunk_lean_deg",
+          "knee_stance_flexion_deg"),
+    0.5: ("step_width_m", "toe_out_deg", "knee_swing_flexion_deg", "arm_abduction_deg", "elbow_flexion_deg",
+          "elbow_swing_deg", "pelvis_rotation_deg", "pelvis_obliquity_deg", "thorax_rotation_deg", "head_bob_deg"),
+    0.2: ("stance_fraction", "hip_flexion_bias_deg", "ankle_pushoff_deg", "pelvis_tilt_deg", "asymmetry"),
+}
+"""Perceptual weight tiers (per population sd of each parameter; see the module docstring): speed, rhythm,
+step length, arm swing, lateral sway, posture and bounce (stance knee flexion) high; visible secondary
+movements middle; parameters whose spread is a few ms or degrees of a barely visible joint low."""
+PERCEPTUAL_WEIGHTS: dict[str, float] = {name: weight for weight, names in PERCEPTUAL_TIERS.items() for name in names}
 SOURCES = ("walker", "latent")
 FEATURES = ("descriptor", "params", "embedding")
 
@@ -81,7 +121,9 @@ class ParticipantModel:
     rt_sd_log: float = 0.35
     rt_speedup: float = 0.15
     video_s: float = 12.0
-    weights: Mapping[str, float] = field(default_factory=dict)
+    weights: Mapping[str, float] = field(default_factory=lambda: dict(PERCEPTUAL_WEIGHTS))
+    self_salience: float = 0.5
+    criterion_sd: float = 0.3
 
     def __post_init__(self) -> None:
         cuts = np.asarray(self.cutpoints, dtype=float)
@@ -91,9 +133,20 @@ class ParticipantModel:
             raise GaitwebError(f"threshold_quantile must lie in (0, 1), got {self.threshold_quantile}")
         if not 0 <= self.lapse <= 1:
             raise GaitwebError(f"lapse must be a probability, got {self.lapse}")
+        if self.self_salience < 0 or self.criterion_sd < 0:
+            raise GaitwebError(f"self_salience and criterion_sd must be ≥ 0, got {self.self_salience}, "
+                               f"{self.criterion_sd}")
         unknown = set(self.weights) - set(PERCEPTUAL_PARAMETERS)
         if unknown:
             raise GaitwebError(f"unknown perceptual parameters in weights: {', '.join(sorted(unknown))}")
+
+
+def equal_perception(base: ParticipantModel | None = None) -> ParticipantModel:
+    """The judges before issue 11: every style parameter weighs 1, no own-gait salience, one shared
+    criterion. Their rule is a plain distance on the style parameters, so a distance threshold on those is
+    already optimal: the ceiling case for any learned pair model."""
+    base = base or ParticipantModel()
+    return replace(base, weights=dict.fromkeys(PERCEPTUAL_PARAMETERS, 1.0), self_salience=0.0, criterion_sd=0.0)
 
 
 def selective_perception(perceived: Sequence[str], base: ParticipantModel | None = None) -> ParticipantModel:
@@ -220,6 +273,20 @@ def _answer_times(answers: pd.DataFrame, model: ParticipantModel) -> pd.Series:
     return stamps.dt.strftime("%Y-%m-%dT%H:%M:%S.%f") + "+00:00"
 
 
+def own_gait_salience(embedding: np.ndarray, strength: float) -> np.ndarray:
+    """Per judge and dimension, how much a difference there counts (step 3 of the model): 1 + ``strength``
+    · |z| of the judge's own z-scored embedding, normalized so that a typical dimension counts 1."""
+    spread = embedding.std(axis=0)
+    z = np.divide(embedding - embedding.mean(axis=0), spread, out=np.zeros_like(embedding), where=spread > 0)
+    return (1.0 + strength * np.abs(z)) / (1.0 + strength * np.sqrt(2.0 / np.pi))
+
+
+def judged_distances(embedding: np.ndarray, salience: np.ndarray, judge: np.ndarray,
+                     reference: np.ndarray) -> np.ndarray:
+    """Noiseless perceived distances d(judge, reference) = ‖S_judge (e_judge − e_reference)‖."""
+    return np.linalg.norm(salience[judge] * (embedding[judge] - embedding[reference]), axis=1)
+
+
 def answer_trials(gaits: SimulatedGaits, judge: np.ndarray, reference: np.ndarray, own_left: np.ndarray, *,
                   model: ParticipantModel | None = None, seed: int = 0,
                   rng: np.random.Generator | None = None) -> pd.DataFrame:
@@ -234,14 +301,17 @@ def answer_trials(gaits: SimulatedGaits, judge: np.ndarray, reference: np.ndarra
     judge, reference = np.asarray(judge, dtype=int), np.asarray(reference, dtype=int)
     own_left = np.asarray(own_left, dtype=bool)
     n, trials = len(gaits.ids), len(judge)
-    pair_distances = np.concatenate([pdist(gaits.embedding[gaits.genders == g]) for g in np.unique(gaits.genders)])
+    salience = own_gait_salience(gaits.embedding, model.self_salience)
+    same_gender = (gaits.genders[:, None] == gaits.genders[None, :]) & ~np.eye(n, dtype=bool)
+    pair_distances = judged_distances(gaits.embedding, salience, *np.nonzero(same_gender))
     scale = float(np.std(pair_distances))
     threshold = float(np.quantile(pair_distances, model.threshold_quantile))
     sensitivity = rng.lognormal(0.0, model.sensitivity_sd, n)
     bias = rng.normal(model.side_bias, model.side_bias_sd, n)
-    distances = np.linalg.norm(gaits.embedding[judge] - gaits.embedding[reference], axis=1)
+    criterion = threshold + scale * rng.normal(0.0, model.criterion_sd, n)
+    distances = judged_distances(gaits.embedding, salience, judge, reference)
     perceived = np.maximum(distances + rng.normal(0.0, model.distance_noise * scale, trials), 0.0)
-    eta_q2 = model.slope * sensitivity[judge] * (threshold - perceived) / scale
+    eta_q2 = model.slope * sensitivity[judge] * (criterion[judge] - perceived) / scale
     eta_q1 = model.q1_weight * eta_q2 + rng.normal(0.0, model.q1_noise, trials)
     cuts = np.asarray(model.cutpoints, dtype=float)
     columns: dict[str, np.ndarray] = {"distance": distances, "perceived_distance": perceived}

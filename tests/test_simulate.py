@@ -10,8 +10,10 @@ from analysis.gaitweb import REQUIRED_COLUMNS, GaitWeb
 from analysis.recode import recode_series
 from analysis.simulate import (
     PERCEPTUAL_PARAMETERS,
+    PERCEPTUAL_WEIGHTS,
     ParticipantModel,
     answer_trials,
+    equal_perception,
     make_gaits,
     participants_needed,
     power_answer,
@@ -80,18 +82,34 @@ def test_full_lapse_gives_uniform_answers():
     assert np.all(np.abs(shares - 1 / 7) < 0.03)
 
 
-def test_asymmetry_comes_from_participant_sensitivity():
-    def latent_gap(sd: float) -> float:
+def test_asymmetry_comes_from_sensitivity_own_gait_salience_and_criterion():
+    def latent_gap(**judges) -> float:
         """Mean |η(i→j) − η(j→i)| over pairs judged both ways (every same-gender pair here)."""
-        study = simulate_study(20, 9, seed=4, model=ParticipantModel(sensitivity_sd=sd, distance_noise=0.0))
+        quiet = {"sensitivity_sd": 0.0, "self_salience": 0.0, "criterion_sd": 0.0, "distance_noise": 0.0}
+        study = simulate_study(20, 9, seed=4, model=ParticipantModel(**(quiet | judges)))
         truth = study.truth[study.truth["question"] == "Q2"]
         keyed = truth.set_index(["participant", "reference"])["latent"]
         reverse = keyed.copy()
         reverse.index = reverse.index.swaplevel()
         return float((keyed - reverse.reindex(keyed.index)).abs().mean())
 
-    assert latent_gap(0.0) == pytest.approx(0.0, abs=1e-12)      # without sensitivity, perception is symmetric
-    assert latent_gap(0.5) > 0.3
+    assert latent_gap() == pytest.approx(0.0, abs=1e-12)      # without them, perception is symmetric
+    assert latent_gap(sensitivity_sd=0.5) > 0.3
+    assert latent_gap(self_salience=0.5) > 0.1                  # each judge looks for what is unusual in their own gait
+    assert latent_gap(criterion_sd=0.3) > 0.3                   # and accepts differences up to their own criterion
+
+
+def test_default_judges_weigh_visible_parameters_more():
+    """The default perceptual weights follow `PERCEPTUAL_TIERS`; `equal_perception` restores equal weights."""
+    default, equal = make_gaits(40, 0), make_gaits(40, 0, model=equal_perception())
+    spread = dict(zip(PERCEPTUAL_PARAMETERS, default.embedding.std(axis=0) / equal.embedding.std(axis=0), strict=True))
+    assert spread["arm_swing_deg"] == pytest.approx(1.0) and spread["stance_fraction"] == pytest.approx(0.2)
+    assert spread["elbow_swing_deg"] == pytest.approx(0.5)
+    assert set(PERCEPTUAL_WEIGHTS) == set(PERCEPTUAL_PARAMETERS)
+    assert np.allclose(equal.embedding * np.sqrt(len(PERCEPTUAL_PARAMETERS)), equal.parameter_table)
+    assert equal_perception().self_salience == 0.0 == equal_perception().criterion_sd
+    with pytest.raises(GaitwebError, match="self_salience and criterion_sd"):
+        ParticipantModel(criterion_sd=-1.0)
 
 
 def test_latent_gaits_and_bad_parameters():
