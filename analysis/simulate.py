@@ -150,13 +150,13 @@ def equal_perception(base: ParticipantModel | None = None) -> ParticipantModel:
 
 
 def selective_perception(perceived: Sequence[str], base: ParticipantModel | None = None) -> ParticipantModel:
-    """Judges who perceive only the ``perceived`` style parameters (weight 1; the others 0): the case where
-    a learned pair metric can beat a distance threshold that weighs every feature alike. With the default
-    (every parameter weighs 1) the threshold on the parameters is already the judges' own rule."""
+    """Judges who perceive only the ``perceived`` style parameters (weight 1; the others 0), otherwise the
+    equal judges of `equal_perception` unless ``base`` says otherwise: the extreme case where a learned
+    pair metric can beat a distance threshold that weighs every feature alike."""
     unknown = set(perceived) - set(PERCEPTUAL_PARAMETERS)
     if unknown:
         raise GaitwebError(f"unknown perceptual parameters: {', '.join(sorted(unknown))}")
-    base = base or ParticipantModel()
+    base = base or equal_perception()
     return replace(base, weights={name: float(name in perceived) for name in PERCEPTUAL_PARAMETERS})
 
 
@@ -308,7 +308,8 @@ def answer_trials(gaits: SimulatedGaits, judge: np.ndarray, reference: np.ndarra
     threshold = float(np.quantile(pair_distances, model.threshold_quantile))
     sensitivity = rng.lognormal(0.0, model.sensitivity_sd, n)
     bias = rng.normal(model.side_bias, model.side_bias_sd, n)
-    criterion = threshold + scale * rng.normal(0.0, model.criterion_sd, n)
+    # no draw without criterion spread: equal and selective judges keep the answers they gave before
+    criterion = threshold + scale * (rng.normal(0.0, model.criterion_sd, n) if model.criterion_sd else np.zeros(n))
     distances = judged_distances(gaits.embedding, salience, judge, reference)
     perceived = np.maximum(distances + rng.normal(0.0, model.distance_noise * scale, trials), 0.0)
     eta_q2 = model.slope * sensitivity[judge] * (criterion[judge] - perceived) / scale

@@ -33,6 +33,7 @@ from analysis.evaluation import (
 from analysis.models import FeatureSettings, TrainedModel, selection_record
 from analysis.simulate import (
     PERCEPTUAL_PARAMETERS,
+    equal_perception,
     make_gaits,
     selective_perception,
     simulate_study,
@@ -42,8 +43,9 @@ from motion.errors import GaitwebError
 
 
 def latent_study(n_participants: int, seed: int = 0, noise: float = 0.2) -> PairData:
-    """Part A's simulated participants on latent gaits; the classifier sees the embedding plus noise."""
-    study = simulate_study(n_participants, seed=seed, source="latent")
+    """Part A's simulated participants on latent gaits, the equal judges the figures below were measured with
+    (`equal_perception`: no own-gait salience, one criterion); the classifier sees the embedding plus noise."""
+    study = simulate_study(n_participants, seed=seed, source="latent", model=equal_perception())
     web = study.web()
     ids = study.gaits.ids
     index = {g: k for k, g in enumerate(ids)}
@@ -163,6 +165,40 @@ def selective_study(n_participants: int, seed: int = 0) -> PairData:
     study = simulate_study(n_participants, seed=seed, model=model, gaits=make_gaits(n_participants, seed, model=model))
     pairs, labels = study_pairs(study)
     return PairData(study.gaits.features("params", seed=seed), pairs, labels, study.gaits.ids)
+
+
+def default_study(n_participants: int, seed: int = 0) -> PairData:
+    """The simulation's default judges (unequal perceptual weights, own-gait salience, their own criteria);
+    the models see the 21 style parameters (z-scored, N(0, 0.3) noise), as in bench/pair_models.py."""
+    study = simulate_study(n_participants, seed=seed)
+    pairs, labels = study_pairs(study)
+    return PairData(study.gaits.features("params", seed=seed), pairs, labels, study.gaits.ids)
+
+
+def grouped_macro_f1(data: PairData, seed: int, nested: bool) -> dict[str, float]:
+    """Every candidate's grouped-CV macro F1 (4 folds over gaits × 3 trials, the same folds for all)."""
+    reports = evaluate(data, protocols=("grouped",), n_repeats=3, seed=seed, n_boot=1, nested=nested)["grouped"]
+    return {name: float(table.loc["macro avg", "f1"]) for name, table in reports.items()}
+
+
+def test_learned_metric_beats_the_threshold_in_the_default_simulation():
+    """25 gaits, default judges, study seed 0 (the bench's first): the learned pair metric's grouped-CV macro F1
+    is above the distance threshold's in the same folds (measured 0.72 vs 0.71; seeds 0–3: above in all four)."""
+    f1 = grouped_macro_f1(default_study(25, 0), 0, nested=False)
+    assert f1["logistic |a-b|"] > f1[THRESHOLD_NAME] > f1["majority class"]
+
+
+@pytest.mark.slow
+@pytest.mark.xfail(strict=True, reason="issue 11 item 4 open: over seeds 0-4 at 25 gaits the nested selection ties "
+                   "the threshold (macro F1 0.636 vs 0.636, above it in 2 of 5 studies) while the learned metric it "
+                   "chooses from is above it (0.652, 4 of 5): the inner CV on ~19 training gaits picks too noisily")
+def test_default_model_beats_the_threshold_in_the_default_simulation():
+    """The default model (nested grouped-CV selection) against the distance threshold in the same folds, over the
+    bench's five 25-gait studies (seeds 0–4) of the default simulation: above it on average."""
+    runs = [grouped_macro_f1(default_study(25, seed), seed, nested=True) for seed in range(5)]
+    gains = [run[SELECTED_NAME] - run[THRESHOLD_NAME] for run in runs]
+    print("nested − threshold per study:", np.round(gains, 3))
+    assert np.mean(gains) > 0
 
 
 def test_difference_logistic_is_symmetric_and_learns_per_feature_weights():
