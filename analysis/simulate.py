@@ -104,7 +104,8 @@ class ParticipantModel:
     """Parameters of the simulated judges (see the module docstring for the model).
 
     The defaults roughly reproduce the paper's answer shares with walker gaits (measured on 400
-    simulated participants: Q2 about 62 % recoded ≤ 3, 25 % strongest, 11 % neutral; Q1 about 56 %).
+    simulated participants: Q2 62 % recoded ≤ 3, 25 % strongest, 11 % neutral; Q1 54 %; the equal judges of
+    `equal_perception` 61 %, 25 %, 11 %, 56 %).
     """
 
     slope: float = 1.5
