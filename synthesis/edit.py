@@ -16,6 +16,17 @@ phase and offset, and its duration the query's cadence:
 * trunk: one constant tilt at the lowest spine joint, so the trunk leans as the query's does;
 * step width: both thighs turned out (or in) by one constant angle about the forward axis, so the feet
   are set as far apart as the query's;
+* feet: while a foot stands flat in the blend (its ankle and toe slower than ``motion.contacts.SPEED_TOL``),
+  it keeps the blend's sagittal pitch (ankle → toe against the floor), turned back at the ankle (within
+  ±``MAX_ANKLE_TURN``, fading out over ``FOOT_FADE`` samples into the swing): the thigh and knee edits turn
+  the shank, and a standing foot carried along with it stands on tiptoe or on its heel (a Bandai blend
+  edited to a CMU query's thighs and knees stood at 36–43° where the flat foot of the reference is at
+  30°). A swinging foot follows its shank as blended: kept level in the air, its toe scraped the floor.
+  The body is then raised or lowered so that the feet that are down (ankle or toe that slow) are as high
+  as in the blend: with a thigh's swing widened and the root's height as blended, a Bandai blend's right
+  foot stood 4 cm above the floor (planting pins feet horizontally only);
+* knee timing: a knee's phase moves at most ``MAX_KNEE_LAG_CHANGE`` against its own hip's (see
+  :func:`keep_knee_timing`);
 * limits: each figure is first clipped to the database's envelope widened by half its range, at least
   ``ENVELOPE_FLOOR`` (a sensor's bias or a glitch cannot ask for a gait nobody walks), then every sample to the joint's range (thigh
   from ``HIP_FLEXION_MAX`` forward to ``HIP_EXTENSION_MAX`` back of vertical; the elbow from straight to
@@ -32,6 +43,7 @@ import numpy as np
 
 from analysis.descriptor import ANGLES, fit_sinusoids, sinusoid, wrap_angle
 from motion import Skeleton
+from motion.contacts import SPEED_TOL
 from motion.quaternions import quat_conjugate, quat_multiply
 
 from .cycle import PhaseCycle
@@ -48,6 +60,9 @@ MAX_ABDUCTION = 0.15      # rad per pass of the step-width edit
 MIN_STEP_WIDTH = 0.02      # leg lengths: the feet never cross
 MAX_TRUNK_TILT = 0.25      # rad
 KNEE_FLEXION_MAX = 2.0     # rad
+MAX_ANKLE_TURN = 0.4       # rad: the most the ankle turns to keep a standing foot's pitch
+FOOT_FADE = 3              # phase samples over which the kept pitch fades into the swing
+MAX_KNEE_LAG_CHANGE = 0.3  # rad: how far a knee's phase may move against its own hip's
 _LATERAL = np.array([1.0, 0.0, 0.0])
 _FORWARD = np.array([0.0, 0.0, 1.0])
 
@@ -167,6 +182,20 @@ def wanted_fit(current: np.ndarray, targets: GaitTargets, angle: str, envelope: 
     return out
 
 
+def keep_knee_timing(goals: dict[str, np.ndarray], before: dict[str, np.ndarray], side: str,
+                     clipped: list[str]) -> None:
+    """Limit (in place) how far the goal phase of a knee moves against its hip's: the blend's foot contacts
+    are timed to its own knee–hip coordination, so a knee whose flexion peak moves later than its thigh's
+    swing by more than ``MAX_KNEE_LAG_CHANGE`` drags the swinging toe through the floor (a Bandai blend
+    asked for a CMU walker's 0.43 rad later right knee scraped its toe, and its stance was left unplanted)."""
+    hip, knee = f"{side}_hip", f"{side}_knee"
+    hip_shift = wrap_angle(goals[hip][1] - before[hip][1])
+    lag_change = wrap_angle(goals[knee][1] - before[knee][1] - hip_shift)
+    if abs(lag_change) > MAX_KNEE_LAG_CHANGE:
+        goals[knee][1] = wrap_angle(before[knee][1] + hip_shift + np.sign(lag_change) * MAX_KNEE_LAG_CHANGE)
+        clipped.append(f"{knee}_phase")
+
+
 def _hip_limits(curve: np.ndarray) -> np.ndarray:
     return np.clip(curve, np.pi / 2 - HIP_FLEXION_MAX, np.pi / 2 + HIP_EXTENSION_MAX)
 
@@ -225,6 +254,86 @@ def _knees(pos: np.ndarray, skeleton: Skeleton) -> dict[str, np.ndarray]:
     return out
 
 
+def _foot_pitches(pos: np.ndarray, skeleton: Skeleton) -> dict[int, np.ndarray]:
+    """Sagittal angle (S+1,) of each foot's ankle → toe bone, keyed by the ankle joint (π/2 pointing down,
+    0 level and forward), as in :func:`_angles`."""
+    out = {}
+    for side in ("left", "right"):
+        ankle, toe = skeleton.require(f"{side}_ankle", f"{side}_toe")
+        v = pos[:, toe] - pos[:, ankle]
+        out[ankle] = np.unwrap(np.arctan2(-v[:, 1], v[:, 2]))
+    return out
+
+
+def standing_weights(cycle: PhaseCycle, pos: np.ndarray, flat: bool = False) -> dict[int, np.ndarray]:
+    """Per foot (keyed by the ankle joint), 1 on the phase samples (S+1,) where the foot is down in the
+    cycle (its ankle or its toe horizontally slower than ``SPEED_TOL``) or, with ``flat``, where it stands
+    flat (both that slow), falling linearly to 0 over ``FOOT_FADE``
+    samples on either side, around the loop."""
+    n = cycle.n_samples
+    dt = cycle.duration_s / n
+    out = {}
+    for side in ("left", "right"):
+        ankle, toe = cycle.skeleton.require(f"{side}_ankle", f"{side}_toe")
+        step = np.diff(pos[:, [ankle, toe]][:, :, [0, 2]], axis=0)  # (S, 2, 2): sample k → k + 1
+        speed = np.linalg.norm(step, axis=-1) / dt
+        slow = speed < SPEED_TOL
+        standing = slow.all(axis=1) if flat else slow.any(axis=1)
+        if not standing.any():
+            out[ankle] = np.zeros(n + 1)
+            continue
+        on = np.flatnonzero(standing)
+        gap = np.abs(np.arange(n)[:, None] - on[None])
+        nearest = np.minimum(gap, n - gap).min(axis=1)
+        weight = np.clip(1.0 - nearest / (FOOT_FADE + 1), 0.0, 1.0)
+        out[ankle] = np.append(weight, weight[0])
+    return out
+
+
+def keep_foot_pitch(cycle: PhaseCycle, pitches: dict[int, np.ndarray],
+                    weights: dict[int, np.ndarray]) -> tuple[PhaseCycle, float]:
+    """The cycle with each foot turned at its ankle back toward the given sagittal pitches (of
+    :func:`_foot_pitches`, before an edit turned the legs above it) by the weights (S+1,) per sample, and the
+    largest turn made (rad); each turn within ±``MAX_ANKLE_TURN``. Two passes absorb the projection's
+    non-linearity (a thigh turned out for the step width tilts the foot out of the sagittal plane)."""
+    largest = 0.0
+    for _ in range(2):
+        world, pos = _fk(cycle)
+        now = _foot_pitches(pos, cycle.skeleton)
+        turns = {ankle: weights[ankle] * np.clip(pitches[ankle] - now[ankle], -MAX_ANKLE_TURN, MAX_ANKLE_TURN)
+                 for ankle in now}
+        largest = max(largest, *(float(np.abs(t).max()) for t in turns.values()))
+        cycle = rotate_about(cycle, turns, world)
+    return cycle, largest
+
+
+def _lowest_foot_points(pos: np.ndarray, skeleton: Skeleton) -> dict[int, np.ndarray]:
+    """Height (S+1,) of each foot's lower point (ankle or toe), keyed by the ankle joint."""
+    out = {}
+    for side in ("left", "right"):
+        ankle, toe = skeleton.require(f"{side}_ankle", f"{side}_toe")
+        out[ankle] = np.minimum(pos[:, ankle, 1], pos[:, toe, 1])
+    return out
+
+
+def keep_stance_height(cycle: PhaseCycle, heights: dict[int, np.ndarray],
+                       weights: dict[int, np.ndarray]) -> PhaseCycle:
+    """The cycle's root moved vertically so that its standing feet are at the given heights (of
+    :func:`_lowest_foot_points`, before the edit): per sample the standing-weighted mean of the feet's
+    height changes (both feet in double support), interpolated around the loop where no foot stands."""
+    now = _lowest_foot_points(_fk(cycle)[1], cycle.skeleton)
+    total = sum(weights[a] * (heights[a] - now[a]) for a in now)
+    weight = sum(weights[a] for a in now)
+    n = cycle.n_samples
+    known = np.flatnonzero(weight[:n] > 0)
+    if not len(known):
+        return cycle
+    lift = np.interp(np.arange(n), known, (total[:n] / np.maximum(weight[:n], 1e-12))[known], period=n)
+    root = cycle.root.copy()
+    root[:, 1] += np.append(lift, lift[0])
+    return replace(cycle, root=root)
+
+
 def _towards(now: np.ndarray, goal: np.ndarray, fit: np.ndarray, phase: np.ndarray) -> np.ndarray:
     """The periodic curve ``now`` (S+1,) given the first harmonic ``goal`` instead of its fitted ``fit``
     while keeping its shape: shifted in phase by the phase difference and scaled about its offset by the
@@ -236,17 +345,26 @@ def _towards(now: np.ndarray, goal: np.ndarray, fit: np.ndarray, phase: np.ndarr
 
 
 def edit_cycle(cycle: PhaseCycle, targets: GaitTargets, envelope: Envelope) -> tuple[PhaseCycle, dict]:
-    """The cycle edited towards the query's hip and forearm sinusoids and cadence (see the module
-    docstring), and a report: per figure the target, the value before and after, and what was clipped."""
+    """The cycle edited towards the query's hip, forearm and knee sinusoids, step width, trunk lean and
+    cadence, its feet kept at the blend's pitch (see the module docstring), and a report: per figure the
+    target, the value before and after, the largest ankle turn that kept a foot's pitch, and what was
+    clipped."""
     joints = _segments(cycle.skeleton)
     phase = np.linspace(0.0, 1.0, cycle.n_samples + 1)
     before = cycle_fits(cycle)
+    feet = None
+    if cycle.skeleton.has("left_toe", "right_toe"):
+        blended = _fk(cycle)[1]
+        feet = _foot_pitches(blended, cycle.skeleton), standing_weights(cycle, blended, flat=True)
+        heights = _lowest_foot_points(blended, cycle.skeleton), standing_weights(cycle, blended)
     clipped: list[str] = []
     goals = {angle: wanted_fit(before[angle], targets, angle, envelope, clipped) for angle in ANGLES}
     sk = cycle.skeleton
     knee_joint = {side: sk.require(f"{side}_knee")[0] for side in ("left", "right")}
     goals.update({f"{side}_knee": wanted_fit(before[f"{side}_knee"], targets, f"{side}_knee", envelope, clipped)
                   for side in ("left", "right")})
+    for side in ("left", "right"):
+        keep_knee_timing(goals, before, side, clipped)
     edited = cycle
     for _ in range(PASSES):
         world, pos = _fk(edited)
@@ -279,6 +397,10 @@ def edit_cycle(cycle: PhaseCycle, targets: GaitTargets, envelope: Envelope) -> t
     if targets.reliable("trunk_lean"):
         lean = targets.toward("trunk_lean", trunk_lean(edited))
         edited = match_trunk_lean(edited, envelope.clip("trunk_lean", lean, clipped))
+    ankle_turn = 0.0
+    if feet is not None:
+        edited, ankle_turn = keep_foot_pitch(edited, *feet)
+        edited = keep_stance_height(edited, *heights)
     duration = cycle.duration_s
     if targets.reliable("duration"):
         duration = float(np.clip(targets.duration_s, *envelope.duration_s))
@@ -291,5 +413,6 @@ def edit_cycle(cycle: PhaseCycle, targets: GaitTargets, envelope: Envelope) -> t
     report["step_width_m"] = {"target": targets.value("step_width_per_leg") * cycle.skeleton.leg_length(),
                               "before": step_width(cycle), "after": step_width(edited)}
     report["duration_s"] = {"target": targets.duration_s, "before": cycle.duration_s, "after": duration}
+    report["ankle_turn_max_rad"] = round(ankle_turn, 4)
     report["clipped"] = clipped
     return edited, report

@@ -7,16 +7,20 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
-from analysis.descriptor import DESCRIPTOR_NAMES
+from analysis.descriptor import DESCRIPTOR_NAMES, wrap_angle
 from motion.walker import WalkerParams, generate_walker, with_changes
 from synthesis.database import GaitDatabase
 from synthesis.edit import (
     HIP_EXTENSION_MAX,
     HIP_FLEXION_MAX,
+    MAX_KNEE_LAG_CHANGE,
     _angles,
     _fk,
+    _foot_pitches,
+    _lowest_foot_points,
     cycle_fits,
     edit_cycle,
+    standing_weights,
     step_width,
     trunk_lean,
 )
@@ -83,3 +87,34 @@ def test_impossible_figures_are_clipped_to_the_envelope_and_joint_limits(setting
         assert thighs[side].min() >= np.pi / 2 - HIP_FLEXION_MAX - 1e-3
         assert thighs[side].max() <= np.pi / 2 + HIP_EXTENSION_MAX + 1e-3
     assert cycle_fits(edited)["left_hip"][0] <= tables.envelope.high[DESCRIPTOR_NAMES.index("left_hip_amplitude")] + 0.02
+
+
+def test_standing_feet_keep_the_blends_pitch_and_height(setting):
+    """The thigh and knee edits turn the shank; a standing foot must not turn with it (tiptoe or heel) nor
+    be lifted off the floor by the changed leg."""
+    database, tables, targets = setting
+    cycle = database.cycle(0)
+    edited, report = edit_cycle(cycle, targets, tables.envelope)
+    before, after = _fk(cycle)[1], _fk(edited)[1]
+    sk = cycle.skeleton
+    assert report["ankle_turn_max_rad"] > 0.01  # the legs above did change: the feet had to be turned back
+    down = standing_weights(cycle, before)
+    for ankle, weight in standing_weights(cycle, before, flat=True).items():
+        flat = weight == 1.0
+        assert 0.2 * len(weight) < flat.sum() < 0.8 * len(weight)
+        turned = wrap_angle(_foot_pitches(after, sk)[ankle] - _foot_pitches(before, sk)[ankle])
+        assert np.abs(turned[flat]).max() < 0.01
+        lifted = _lowest_foot_points(after, sk)[ankle] - _lowest_foot_points(before, sk)[ankle]
+        assert np.abs(lifted[down[ankle] == 1.0]).mean() < 0.01
+
+
+def test_a_knee_keeps_its_timing_against_its_hip(setting):
+    database, tables, targets = setting
+    cycle = database.cycle(3)
+    figures = targets.figures.copy()
+    figures[1] = wrap_angle(figures[1] + 1.0)  # the left knee's flexion a sixth of a cycle later than the query's
+    edited, report = edit_cycle(cycle, replace(targets, figures=figures), tables.envelope)
+    assert "left_knee_phase" in report["clipped"]
+    before, after = cycle_fits(cycle), cycle_fits(edited)
+    lag = wrap_angle((after["left_knee"][1] - before["left_knee"][1]) - (after["left_hip"][1] - before["left_hip"][1]))
+    assert abs(lag) <= MAX_KNEE_LAG_CHANGE + 0.05

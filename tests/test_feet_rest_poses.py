@@ -164,11 +164,7 @@ def _query(shared_data, name: str):
     return sorted(path.glob("*.csv"))[0] if path.is_dir() else path
 
 
-@pytest.mark.parametrize("database_kind", [
-    pytest.param("bandai-only", marks=pytest.mark.xfail(strict=True, reason=(
-        "known regression after merging the gaitweb method's cycle editing: a stance foot of the 07_01 query "
-        "pitches 35.5° (limit 35°; 29.5–30.4° with the paper's plain blend); open in issue 11"))),
-    "bandai-and-cmu"])
+@pytest.mark.parametrize("database_kind", ["bandai-only", "bandai-and-cmu"])
 def test_synthesized_walks_stand_flat_on_any_database(shared_data, targets, database_kind):
     walks = _walks(shared_data, "mocap/bandai_namco", "*.bvh", 16 if database_kind == "bandai-only" else 4)
     if database_kind == "bandai-and-cmu":  # the mix whose blends stood on tiptoe (60–80°)
