@@ -8,7 +8,12 @@ numbers), and shares no computation with the descriptor beyond the motion core's
 * phase-normalized sagittal curves over the gait cycle (``N_PHASE`` samples from one toe-off of a foot to
   its next, averaged over that foot's cycles, then over both sides): hip flexion (thigh against the
   vertical, in the walking direction's sagittal plane), knee flexion (π minus the hip–knee–ankle angle) and
-  ankle angle (shank–foot angle minus π/2; needs a toe or foot joint);
+  ankle angle (shank–foot angle minus π/2, zero with the foot flat under a vertical shank; needs a toe or
+  foot joint). The foot's line is its ankle → toe bone, whose pitch in a flat foot is the rig's own (10–20°
+  on CMU's skeletons, 40° on Bandai's, 30° on the synthesis reference: where the rig puts its toe joint),
+  so each walk's flat foot calibrates it, as a gait lab's static trial does: the bone's pitch when the foot
+  stands at its flattest (``motion.contacts.stance_foot``) is subtracted. Without that, walks on two rigs
+  differed by up to 30° all through the cycle, a synthesized walk's ankle by 19° from every CMU person's;
 * arm swing: the fore-aft range of each wrist relative to the pelvis over the cycle, in leg lengths;
 * cadence (steps per minute), stride length (the range of the left–right ankle separation along the walking
   direction, i.e. the two step lengths, in leg lengths), step width (median lateral ankle separation, in leg
@@ -29,6 +34,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from motion import Motion
+from motion.contacts import stance_foot
 from motion.cycles import GaitCycle, cycles
 from motion.errors import NotEnoughDataError
 from motion.filters import lowpass
@@ -130,8 +136,8 @@ def _frames(motion: Motion) -> dict[str, np.ndarray]:
         thigh, shank = knee - hip[s], ankle - knee
         out[f"hip_{s}"] = np.arctan2(np.einsum("fk,fk->f", thigh, forward), -thigh @ up)
         out[f"knee_{s}"] = np.pi - _included_angle(-thigh, shank)
-        out[f"ankle_{s}"] = (_included_angle(-shank, toe - ankle) - np.pi / 2 if toe is not None
-                             else np.full(len(pos), np.nan))
+        out[f"ankle_{s}"] = (_included_angle(-shank, toe - ankle) - np.pi / 2 - flat_pitch(motion, s)
+                             if toe is not None else np.full(len(pos), np.nan))
         wrist = _joint(pos, motion, f"{s}_wrist", f"{s}_hand", f"{s}_elbow")
         out[f"arm_{s}"] = (np.einsum("fk,fk->f", wrist - pelvis, forward) if wrist is not None
                            else np.full(len(pos), np.nan))
@@ -145,6 +151,15 @@ def _frames(motion: Motion) -> dict[str, np.ndarray]:
         trunk = top - pelvis
         out["trunk"] = np.arctan2(np.einsum("fk,fk->f", trunk, forward), trunk @ up)
     return out
+
+
+def flat_pitch(motion: Motion, side: str) -> float:
+    """The pitch (rad) of the foot's ankle → toe bone when it stands flat in this walk (the zero of its
+    ankle angle); NaN where the skeleton has no toe joint or the foot never stands."""
+    if f"{side}_toe" not in motion.skeleton.canonical:
+        return float("nan")
+    stance = stance_foot(motion, side)
+    return stance.pitch if stance is not None else float("nan")
 
 
 def leg_length(motion: Motion) -> float:

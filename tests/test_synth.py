@@ -19,7 +19,7 @@ from motion.io import load, save_bvh
 from motion.walker import WalkerParams, generate_walker, with_changes
 from synthesis.database import GaitDatabase, default_cache
 from synthesis.evaluate import train_pair_model, walker_walks
-from synthesis.feet import foot_skate
+from synthesis.feet import describe_skate, foot_skate
 from synthesis.pipeline import K_FALLBACK, output_descriptor, synthesize
 
 
@@ -220,7 +220,11 @@ def test_cli_synthesize_writes_bvh_and_report(population, tmp_path):
                    "--cycles", "3", "--report", str(report))
     assert done.returncode == 0, done.stderr
     assert load(out).n_frames > 100
-    assert json.loads(report.read_text())["cycle"]["n_cycles"] == 3
+    written = json.loads(report.read_text())
+    assert written["cycle"]["n_cycles"] == 3
+    skate = written["quality"]["foot_skate"]  # the line names the contacts it measured over, never a bare 0
+    assert done.stdout.strip().endswith(f"foot skate {describe_skate(skate)}")
+    assert skate["contacts"] > 0 and "contacts)" in done.stdout
     bad = tmp_path / "bad.bvh"
     bad.write_text("not a motion file\n")
     failed = gaitweb("synthesize", str(bad), "--database", str(walks), "--model", str(model_dir), "-o",
@@ -348,10 +352,7 @@ def _held_out_distances(database, signatures, query, target, leave_out: str):
 
 
 @pytest.mark.parametrize(("query", "target", "leave_out"), [
-    pytest.param("mocap/cmu_mb_bvh_01-09/08_01.bvh", "mocap/cmu_mb_bvh_01-09/08_02.bvh", "/08_",
-                 marks=pytest.mark.xfail(strict=True, reason=(
-                     "known regression after the day's merges (rest-pose retargeting, capture noise): S08's "
-                     "output is 1.56 from 08_02, the nearest database walk 1.44; open in issue 11"))),
+    ("mocap/cmu_mb_bvh_01-09/08_01.bvh", "mocap/cmu_mb_bvh_01-09/08_02.bvh", "/08_"),
     ("kinect/ucalgary_btlabs/sub4/Run1/subject4_Seq_1_Gen_M_GeometricPositions_N.csv",
      "kinect/ucalgary_btlabs/sub4/Run2/subject4_Seq_2_Gen_M_GeometricPositions_N.csv", "no walk of this person"),
     ("kinect/andersson_kinectgait/Person002/1.txt", "kinect/andersson_kinectgait/Person002/2.txt", "no walk"),
