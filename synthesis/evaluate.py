@@ -52,6 +52,7 @@ from analysis.kinematics import (
 from analysis.models import FeatureSettings, TrainedModel
 from analysis.simulate import perceptual_parameters
 from motion import Motion, Skeleton
+from motion.contacts import SIDES, stance_foot
 from motion.errors import GaitwebError
 from motion.io import load
 from motion.noise import kinect_capture, write_capture
@@ -224,11 +225,23 @@ DETAILS = "evaluation_details"
 """Key of ``Motion.meta`` where a method may say what it did (walks blended, mode); kept in the case."""
 
 
+def stance_feet(motion: Motion) -> dict[str, dict | None]:
+    """Each foot of an output at its flattest in stance (``motion.contacts.stance_foot``): toe pitch (°,
+    ankle → toe below the horizontal) and ankle height above its floor (cm); None for a foot that never
+    stands. Kept in every case's details, so a run shows whether any output walks on tiptoe."""
+    out: dict[str, dict | None] = {}
+    for side in SIDES:
+        stance = stance_foot(motion, side)
+        out[side] = None if stance is None else {"toe_pitch_deg": round(stance.pitch_deg, 2),
+                                                 "ankle_cm": round(100 * stance.ankle_height, 2)}
+    return out
+
+
 def _deliver(context: QueryContext, index: int) -> Motion:
     """One database walk through the same fitting, planting and looping as a synthesized gait."""
     motion, _ = gait_from_weights(context.database, np.array([index]), np.ones(1), context.skeleton,
                                   context.n_cycles)
-    motion.meta[DETAILS] = {"walk": context.database.info[index]["id"]}
+    motion.meta[DETAILS] = {"walk": context.database.info[index]["id"], "stance_feet": stance_feet(motion)}
     return motion
 
 
@@ -249,7 +262,8 @@ def synthesis_method(name: str) -> Method:
         motion, report = synthesize(context.path, context.database, context.model, n_cycles=context.n_cycles,
                                     quality=False, **options)
         motion.meta[DETAILS] = {"mode": report.get("mode"),
-                                "blend": {b["id"]: round(b["weight"], 3) for b in report.get("blend", [])}}
+                                "blend": {b["id"]: round(b["weight"], 3) for b in report.get("blend", [])},
+                                "stance_feet": stance_feet(motion)}
         return motion
 
     return run
@@ -522,11 +536,21 @@ def by_kind_and_source(case: Case) -> str:
     return f"{case.query_kind}, {case.source}"
 
 
+def delivered_stance_feet(details: dict | None) -> list[tuple[str, dict | None]]:
+    """(side, stance foot of :func:`stance_feet`) of every output a case's details record (one per metric
+    for ``median``); empty for the raw query and for failed cases."""
+    details = details or {}
+    found = [details] if "stance_feet" in details else [d for d in details.values()
+                                                          if isinstance(d, dict) and "stance_feet" in d]
+    return [item for d in found for item in d["stance_feet"].items()]
+
+
 def summarize(cases: Sequence[Case], group: Callable[[Case], str] = by_kind) -> dict:
     """Per group (default: query kind) and method: cases, failures, and per metric the share (and count) of
     cases nearer the person than the median walk and than the nearest-to-query walk (a failure, or a failed
     baseline, counts as not nearer), how many cases both were scored in, and the median distance over the
-    scored cases."""
+    scored cases; for delivered outputs, the largest stance toe pitch and the number of feet that never
+    stand."""
     by = {(c.query_kind, c.method, c.subject, c.query_file): c for c in cases}
     out: dict[str, dict] = {}
     for label in dict.fromkeys(group(c) for c in cases):
@@ -536,6 +560,11 @@ def summarize(cases: Sequence[Case], group: Callable[[Case], str] = by_kind) -> 
             row = {"cases": len(mine), "failed": sum(c.failure is not None for c in mine)}
             terms = [c.kinematic_terms for c in mine if c.kinematic_terms is not None]
             row["kinematic_terms_median"] = {g: _finite_median([t[g] for t in terms]) for g in GROUPS}
+            feet = [f for c in mine for _, f in delivered_stance_feet(c.details)]
+            if feet:
+                pitches = [f["toe_pitch_deg"] for f in feet if f is not None]
+                row["stance_toe_pitch_max_deg"] = max(pitches) if pitches else None
+                row["feet_never_standing"] = sum(f is None for f in feet)
             for metric in METRICS:
                 attr = f"{metric}_distance"
                 values = [getattr(c, attr) for c in mine if getattr(c, attr) is not None]
