@@ -3,6 +3,7 @@ instructions → trials → completion; idempotent saves, audit of changes, resu
 
 from __future__ import annotations
 
+import time
 from pathlib import Path
 
 import pytest
@@ -216,18 +217,21 @@ def test_an_answer_before_the_video_played_through_is_refused(app, study):
     client = app.test_client()
     token = enter(client, links["A"], watch=False)
     trial = trials_of(app, "A")[0]
+    began = time.monotonic()
     early = answer(client, token, trial, "choice", 1, "too-early-1")  # the video paused at 0.05 s
     assert early.status_code == 409 and "watch the whole video" in early.json["message"]
     for event in ("play", "played"):  # "played" at once: less time passed than the 1 s video lasts
         client.post("/api/events", json={"trial_id": trial.id, "event": event}, headers={"X-CSRFToken": token})
     assert answer(client, token, trial, "choice", 1, "too-early-2").status_code == 409
     assert count(app, Response) == 0
-    watched(client, token, trial.id, seconds=42)
+    watched(client, token, trial.id, seconds=42)  # every start moved 42 s back, the first one included
+    elapsed = time.monotonic() - began
     assert answer(client, token, trial, "choice", 1, "watched-key").status_code == 200
     with app.app_context():
         s = db.session()
         tidy = exports.tidy_responses(s, s.get(Study, study[0]))
-    assert tidy["watched_s"].tolist() == [pytest.approx(42, abs=1)]  # the server's watch time is exported
+    # the server's watch time is exported: first start to last play-through, 42 s plus the test's own time
+    assert len(tidy) == 1 and 42 <= tidy["watched_s"].iloc[0] <= 42 + elapsed + 0.01
 
 
 def test_the_trial_page_asks_the_studys_questions(app, study):
