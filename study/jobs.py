@@ -1,4 +1,5 @@
-"""Background jobs: rendering a study's pair videos, with progress in the database.
+"""Background jobs: rendering a study's pair videos, and a participant's walk preview, with progress in the
+database (job kinds ``stimuli`` and ``preview``; the ``gaitweb worker`` process runs both).
 
 Every video is content-addressed (sha256 of what it shows), written to a temporary file and renamed,
 so a job can stop anywhere (crash, restart, deploy) and a rerun only renders what is missing. A worker
@@ -15,16 +16,18 @@ import functools
 import hashlib
 import json
 import os
+import shutil
 import subprocess
 import sys
 import threading
 from collections.abc import Callable, Iterator
 from contextlib import contextmanager
+from dataclasses import dataclass
 from datetime import UTC, datetime, timedelta
 from pathlib import Path
 
 from flask import Flask
-from sqlalchemy import or_, select, update
+from sqlalchemy import case, or_, select, update
 from sqlalchemy.exc import SQLAlchemyError
 from sqlalchemy.orm import Session
 
@@ -35,6 +38,7 @@ STALE_AFTER = timedelta(seconds=60)
 HEARTBEATS_PER_STALE = 4  # a runner beats this often within the stale interval
 MAX_DEFAULT_WORKERS = 8
 STIMULI = "stimuli"
+PREVIEW = "preview"
 
 
 def clip_cache(app: Flask) -> Path:
@@ -89,6 +93,20 @@ def create_stimuli_job(db_session: Session, study: Study) -> Job:
     return job
 
 
+def create_preview_job(db_session: Session, person: Participant) -> Job:
+    """A queued job that will render ``person``'s walk on their avatar beside the generic avatar (the
+    section-1 pair), so the researcher sees what the stimuli will show (run it with `start` or `run`); the
+    one already waiting when there is one."""
+    waiting = db_session.scalar(select(Job).where(Job.participant_id == person.id, Job.kind == PREVIEW,
+                                                  Job.status == "queued"))
+    if waiting is not None:
+        return waiting
+    job = Job(study_id=person.study_id, participant_id=person.id, kind=PREVIEW, status="queued")
+    db_session.add(job)
+    db_session.commit()
+    return job
+
+
 def start(app: Flask, job_id: int) -> threading.Thread | None:
     """Have ``job_id`` run: with ``JOB_RUNNER = "worker"`` (production, ``serve``, ``demo``) it stays queued for
     the ``gaitweb worker`` process, so web workers only serve requests; with ``"thread"`` it runs in a daemon
@@ -119,25 +137,28 @@ def _claim(app: Flask, db_session: Session, job_id: int) -> bool:
 
 
 def pending(app: Flask) -> list[int]:
-    """Ids of the jobs a runner should take: queued ones, and running ones whose runner died."""
+    """Ids of the jobs a runner should take: queued ones, and running ones whose runner died; previews (one
+    short render each) before stimuli, then oldest first."""
     with db.new_session(app) as s:
         return list(s.scalars(select(Job.id).where(_claimable(datetime.now(UTC), stale_after(app)))
-                              .order_by(Job.id)))
+                              .order_by(case((Job.kind == PREVIEW, 0), else_=1), Job.id)))
 
 
 def work(app: Flask, *, poll_s: float = 1.0, once: bool = False, stop: threading.Event | None = None) -> int:
-    """The worker process's loop: run every pending job in turn, then wait ``poll_s`` for new ones, until
-    ``stop`` is set (``once``: until nothing is pending). Returns how many jobs it ran."""
+    """The worker process's loop: run the first pending job, look again (a preview queued meanwhile goes
+    next), and wait ``poll_s`` when nothing is pending, until ``stop`` is set (``once``: until nothing is
+    pending). Returns how many jobs it ran."""
     stop = stop or threading.Event()
     ran = 0
     while not stop.is_set():
         ids = pending(app)
-        for job_id in ids:
-            run(app, job_id)
+        if ids:
+            run(app, ids[0])
             ran += 1
-        if once and not ids:
+        elif once:
             break
-        stop.wait(poll_s)
+        else:
+            stop.wait(poll_s)
     return ran
 
 
@@ -251,40 +272,68 @@ def forget_video(app: Flask, db_session: Session, trial: Trial) -> None:
     db_session.commit()
 
 
+def preview_folder(app: Flask, participant_id: int) -> Path:
+    """The folder of a participant's walk previews (withdrawal deletes it: they show the person's gait)."""
+    return Path(app.config["DATA_DIR"]) / "previews" / str(participant_id)
+
+
 def preview_path(app: Flask, person: Participant) -> Path:
     """Where the preview of a participant's current walk on their avatar lives (by walk hash: a new walk
     gets a new preview)."""
-    return Path(app.config["DATA_DIR"]) / "previews" / str(person.id) / f"{person.walk_hash}.mp4"
+    return preview_folder(app, person.id) / f"{person.walk_hash}.mp4"
 
 
-def start_walk_preview(app: Flask, participant_id: int) -> threading.Thread:
-    """Render, in a daemon thread, the participant's walk on their avatar beside the generic avatar (the
-    section-1 pair), so the researcher sees what the stimuli will show right after the upload. While it
-    renders a ``.rendering`` file marks it; a failure is written beside the preview as ``.error.txt``."""
-    def render() -> None:
-        with app.app_context(), db.new_session(app) as s:
-            person = s.get(Participant, participant_id)
-            if person is None or not person.walk_hash:
-                return
-            target = preview_path(app, person)
-            target.parent.mkdir(parents=True, exist_ok=True)
-            busy = target.with_suffix(".rendering")
-            busy.touch()
-            target.with_suffix(".error.txt").unlink(missing_ok=True)
-            own = {"gait": person.code, "avatar": person.code, "clip": 0}
-            spec = {"left": own, "right": {**own, "avatar": "generic"}, "kind": "preview", "owner": person.code}
-            context = render_context(app, person.study)
-            hook = app.config["STIMULUS_RENDERER"] or pipeline.render_trial
-            try:
-                _install(target, lambda partial: hook(spec, partial, context))
-            except Exception as err:  # noqa: BLE001 — the researcher's page shows why
-                target.with_suffix(".error.txt").write_text(f"{type(err).__name__}: {err}")
-            finally:
-                busy.unlink(missing_ok=True)
+@dataclass(frozen=True)
+class PreviewState:
+    """What the study page shows of a participant's walk preview: ``state`` is "ready", "rendering" (its job
+    is queued or running), "failed" (``message`` says why) or "none"; ``job_id`` is the job to poll."""
 
-    thread = threading.Thread(target=render, name=f"gaitweb-preview-{participant_id}", daemon=True)
-    thread.start()
-    return thread
+    state: str
+    message: str = ""
+    job_id: int | None = None
+
+
+def preview_states(app: Flask, db_session: Session, study: Study) -> dict[int, PreviewState]:
+    """The walk preview of every participant of ``study`` who has a walk, from the preview files and each
+    one's latest preview job (one query)."""
+    latest = {job.participant_id: job for job in db_session.scalars(
+        select(Job).where(Job.study_id == study.id, Job.kind == PREVIEW).order_by(Job.id))}
+    states = {}
+    for person in study.participants:
+        if not person.walk_hash:
+            continue
+        job = latest.get(person.id)
+        if preview_path(app, person).is_file():
+            states[person.id] = PreviewState("ready")
+        elif job is not None and job.status in ("queued", "running"):
+            states[person.id] = PreviewState("rendering", job_id=job.id)
+        elif job is not None and job.status == "failed":
+            states[person.id] = PreviewState("failed", job.message, job.id)
+        else:
+            states[person.id] = PreviewState("none")
+    return states
+
+
+def _render_preview(app: Flask, s: Session, job: Job) -> None:
+    """Render the walk preview of the job's participant (their current walk; nothing when they have none
+    any more, e.g. withdrawn, or its preview exists: previews are named by walk hash) into its place,
+    through a partial file."""
+    person = s.get(Participant, job.participant_id)
+    if person is None or not person.walk_hash or preview_path(app, person).is_file():
+        return
+    target = preview_path(app, person)
+    target.parent.mkdir(parents=True, exist_ok=True)
+    own = {"gait": person.code, "avatar": person.code, "clip": 0}
+    spec = {"left": own, "right": {**own, "avatar": "generic"}, "kind": PREVIEW, "owner": person.code}
+    context = render_context(app, person.study)
+    hook = app.config["STIMULUS_RENDERER"] or pipeline.render_trial
+    job.total, job.done = 1, 0
+    s.commit()
+    _install(target, lambda partial: hook(spec, partial, context))
+    s.refresh(person)
+    if not person.walk_hash:  # withdrawn while it rendered: their gait is not kept
+        shutil.rmtree(target.parent, ignore_errors=True)
+    job.done = 1
 
 
 def _render_inputs(app: Flask, s: Session, study: Study) -> tuple[pipeline.RenderContext, list[Trial], dict[int, str]]:
@@ -328,33 +377,42 @@ def render_shard(app: Flask, study_id: int, shard: tuple[int, int]) -> tuple[int
     return published.published, sum(not video_path(app, key).exists() for key in specs)
 
 
-def run(app: Flask, job_id: int) -> None:
-    """Render every missing video of the job's study; progress and errors go to the job row.
-
-    With the real renderer all missing videos go to the renderer's process pool at once (each clip
-    rendered once, pairs composed from cached clips, each video published as it completes); a
-    ``STIMULUS_RENDERER`` hook (tests, other renderers) is called once per missing video instead."""
+def _render_stimuli(app: Flask, s: Session, job: Job) -> None:
+    """Render every missing video of the job's study (see `run`)."""
     hook = app.config["STIMULUS_RENDERER"]
+    context, trials, keys = _render_inputs(app, s, s.get(Study, job.study_id))
+    row = _JobRow(app, s, job, list(trials), keys)
+    job.total, job.done = len(trials), 0
+    s.commit()
+    missing = {key: spec for key, spec in _specs(trials, keys).items() if not video_path(app, key).exists()}
+    for key in row.by_key.keys() - missing.keys():
+        row.video_done(key)
+    if hook is None:
+        pipeline.render_videos(missing, context, workers=render_workers(app), progress=row,
+                               scheduler=app.config.get("RENDER_SCHEDULER"))
+    else:
+        for key, spec in missing.items():
+            _install(video_path(app, key), lambda partial, spec=spec: hook(spec, partial, context))
+            row.video_done(key)
+
+
+RENDERERS: dict[str, Callable[[Flask, Session, Job], None]] = {STIMULI: _render_stimuli, PREVIEW: _render_preview}
+
+
+def run(app: Flask, job_id: int) -> None:
+    """Run the job (if no other runner holds it); progress and errors go to the job row.
+
+    A stimuli job renders every missing video of its study: with the real renderer all of them go to the
+    renderer's process pool at once (each clip rendered once, pairs composed from cached clips, each video
+    published as it completes); a ``STIMULUS_RENDERER`` hook (tests, other renderers) is called once per
+    missing video instead. A preview job renders one participant's walk preview."""
     with db.new_session(app) as s:
         if not _claim(app, s, job_id):
             return
         job = s.get(Job, job_id)
-        context, trials, keys = _render_inputs(app, s, s.get(Study, job.study_id))
-        row = _JobRow(app, s, job, list(trials), keys)
-        job.total, job.done = len(trials), 0
-        s.commit()
         try:
-            missing = {key: spec for key, spec in _specs(trials, keys).items() if not video_path(app, key).exists()}
-            for key in row.by_key.keys() - missing.keys():
-                row.video_done(key)
             with _heartbeat(app, job_id):
-                if hook is None:
-                    pipeline.render_videos(missing, context, workers=render_workers(app), progress=row,
-                                           scheduler=app.config.get("RENDER_SCHEDULER"))
-                else:
-                    for key, spec in missing.items():
-                        _install(video_path(app, key), lambda partial, spec=spec: hook(spec, partial, context))
-                        row.video_done(key)
+                RENDERERS[job.kind](app, s, job)
             job.status = "done"
         except Exception as err:  # noqa: BLE001 — any failure must reach the researcher's page
             s.rollback()

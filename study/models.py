@@ -236,12 +236,15 @@ class TrialEvent(Base):
 
 
 class Job(Base):
-    """A background job (stimulus rendering) with progress; resumable because every step is idempotent."""
+    """A background job (a study's stimuli, or one participant's walk preview) with progress; resumable
+    because every step is idempotent."""
 
     __tablename__ = "jobs"
     id: Mapped[int] = mapped_column(primary_key=True)
     study_id: Mapped[int] = mapped_column(ForeignKey("studies.id", ondelete="CASCADE"), index=True)
-    kind: Mapped[str] = mapped_column(String(32))
+    participant_id: Mapped[int | None] = mapped_column(ForeignKey("participants.id", ondelete="CASCADE"),
+                                                       index=True, nullable=True)  # whose walk a preview shows
+    kind: Mapped[str] = mapped_column(String(32))  # "stimuli" | "preview"
     status: Mapped[str] = mapped_column(String(16), default="queued")  # queued|running|done|failed
     total: Mapped[int] = mapped_column(Integer, default=0)
     done: Mapped[int] = mapped_column(Integer, default=0)

@@ -264,7 +264,7 @@ def withdraw():
 def withdraw_participant(person: Participant) -> None:
     """Delete everything of a participant: their answers, audit rows, events and trials, the trials about
     their gait that nobody has answered yet (no one is asked about them any more), the pair videos that
-    showed their gait and their walk file; the invitation stops working. Answers that other participants
+    showed their gait, their walk previews and their walk file; the invitation stops working. Answers that other participants
     already gave about their gait are theirs: they are kept, marked by the withdrawn reference, and left
     out of exports and analysis by default. What remains of the person is the row saying they withdrew."""
     s = db.session()
@@ -288,5 +288,6 @@ def withdraw_participant(person: Participant) -> None:
     for key in keys - still_shown:
         jobs.video_path(current_app, key).unlink(missing_ok=True)
     shutil.rmtree(jobs.clip_cache(current_app), ignore_errors=True)  # single clips of their gait, among others
+    shutil.rmtree(jobs.preview_folder(current_app, person.id), ignore_errors=True)  # their walk on their avatar
     for path in [walk, *from_video] if walk is not None else from_video:
         path.unlink(missing_ok=True)

@@ -114,11 +114,11 @@ def _participant(study: Study, participant_id: int) -> Participant:
 def study_page(study_id: int, **extra):
     study = _study(study_id)
     s = db.session()
-    job = s.scalar(select(Job).where(Job.study_id == study.id).order_by(Job.id.desc()))
+    job = s.scalar(select(Job).where(Job.study_id == study.id, Job.kind == jobs.STIMULI).order_by(Job.id.desc()))
     cards = s.scalars(select(ModelCard).where(ModelCard.study_id == study.id).order_by(ModelCard.id.desc())).all()
     return render_template("researcher/study.html", study=study, job=job, cards=cards,
                            progress=exports.progress(s, study), demographics=exports.demographics(study),
-                           previews={p.id: _preview_state(p) for p in study.participants if p.walk_hash},
+                           previews=jobs.preview_states(current_app, s, study),
                            platform_urls=operations.platform_urls(study, request.host_url), **extra)
 
 
@@ -179,8 +179,13 @@ def upload_walk(study_id: int, participant_id: int):
             s.rollback()
             return render_template("researcher/walk_report.html", study=study, person=person,
                                    refused=str(err)), 400
-    jobs.start_walk_preview(current_app._get_current_object(), person.id)
+    _queue_walk_preview(person)
     return render_template("researcher/walk_report.html", study=study, person=person, report=report)
+
+
+def _queue_walk_preview(person: Participant) -> None:
+    """Queue the render of ``person``'s walk preview for the worker (the request never renders)."""
+    jobs.start(current_app._get_current_object(), jobs.create_preview_job(db.session(), person).id)
 
 
 @researcher.post("/studies/<int:study_id>/participants/<int:participant_id>/exclude")
@@ -252,24 +257,13 @@ def rerender(study_id: int, trial_id: int):
     return redirect(url_for(".study_page", study_id=study_id) + "#stimuli")
 
 
-def _preview_state(person: Participant) -> str:
-    """"ready", "rendering", "none", or the message of a failed render of the walk preview."""
-    path = jobs.preview_path(current_app, person)
-    if path.is_file():
-        return "ready"
-    if path.with_suffix(".rendering").is_file():
-        return "rendering"
-    failed = path.with_suffix(".error.txt")
-    return failed.read_text() if failed.is_file() else "none"
-
-
 @researcher.post("/studies/<int:study_id>/participants/<int:participant_id>/preview")
 @login_required
 def render_walk_preview(study_id: int, participant_id: int):
     """Render (again) the preview of a participant's walk on their avatar."""
     person = _participant(_study(study_id), participant_id)
     if person.walk_hash:
-        jobs.start_walk_preview(current_app._get_current_object(), person.id)
+        _queue_walk_preview(person)
     return redirect(url_for(".study_page", study_id=study_id))
 
 

@@ -29,6 +29,11 @@ def app(tmp_path):
 
 @pytest.fixture
 def client(app):
+    return logged_in(app)
+
+
+def logged_in(app):
+    """A test client logged in as a new researcher of ``app``."""
     client = app.test_client()
     with app.app_context():
         operations.create_admin(db.session(), "alice", "correct horse battery")
@@ -458,9 +463,8 @@ def test_every_stimulus_previews_in_the_page_and_one_re_renders(app, client, mon
     assert client.get(f"/researcher/studies/{study_id}/trials/{trials[0].id}/video").status_code == 200
 
 
-def test_an_uploaded_walk_previews_on_the_avatar(app, client, monkeypatch, shared_data, tmp_path):
-    start = jobs.start_walk_preview
-    monkeypatch.setattr(jobs, "start_walk_preview", lambda app, pid: start(app, pid).join())
+def _preview_study(client, app, shared_data, tmp_path) -> tuple[int, Participant]:
+    """A study with one participant whose real walk was uploaded through the dashboard."""
     study_id = new_study(client)
     people = tmp_path / "people.csv"
     people.write_text("code,gender\nW1,male\n")
@@ -469,10 +473,68 @@ def test_an_uploaded_walk_previews_on_the_avatar(app, client, monkeypatch, share
     report = upload(client, study_id, f"/researcher/studies/{study_id}/participants/{person.id}/walk",
                     {"walk": shared_data / CMU / "05_01.bvh"})
     assert report.status_code == 200 and "gait cycles" in report.text
+    return study_id, person
+
+
+def test_an_uploaded_walk_previews_on_the_avatar_through_the_worker(tmp_path, shared_data):
+    """The upload only queues a preview job (the request renders nothing); the job survives a restart of the
+    app and the worker's loop renders it; the page then plays it; withdrawal deletes it."""
+    rendered = []
+
+    def counting(spec, out_path, context):
+        rendered.append(spec)
+        fake_renderer(spec, out_path, context)
+
+    config = make_config(tmp_path, STIMULUS_RENDERER=counting, JOB_RUNNER="worker")
+    app = create_app(config)
+    client = logged_in(app)
+    study_id, person = _preview_study(client, app, shared_data, tmp_path)
+    assert rendered == []  # the web request returned without rendering
+    with app.app_context():
+        job = db.session().scalar(select(Job).where(Job.kind == jobs.PREVIEW))
+        assert (job.status, job.participant_id, job.study_id) == ("queued", person.id, study_id)
     page = client.get(f"/researcher/studies/{study_id}").text
     src = f"/researcher/studies/{study_id}/participants/{person.id}/preview.mp4"
-    assert f'src="{src}"' in page and "Walk on their avatar" in page
-    assert client.get(src).status_code == 200
+    assert f'data-preview-job="/api/jobs/{job.id}"' in page and f'data-preview-src="{src}"' in page
+    assert f' src="{src}"' not in page and client.get(src).status_code == 404  # no <video> yet
+    assert 'id="job"' not in page  # a preview is not the study's stimuli job
+
+    restarted = create_app(config)  # the web process restarted before any worker ran: the job waits
+    assert jobs.pending(restarted) == [job.id]
+    assert jobs.work(restarted, once=True) == 1  # the `gaitweb worker` loop, until nothing is pending
+    assert [(r["kind"], r["left"]["avatar"], r["right"]["avatar"]) for r in rendered] == [("preview", "W1", "generic")]
+    assert client.get(f"/api/jobs/{job.id}").json == {"id": job.id, "status": "done", "done": 1, "total": 1, "message": ""}
+    page = client.get(f"/researcher/studies/{study_id}").text
+    assert f' src="{src}"' in page and "Walk on their avatar" in page and "data-preview-job" not in page
+    video = client.get(src)
+    assert video.status_code == 200 and video.data[4:8] == b"ftyp"
+
+    again = client.post(f"/researcher/studies/{study_id}/participants/{person.id}/preview",
+                        data={"csrf_token": token_of(client, f"/researcher/studies/{study_id}")})
+    assert again.status_code == 302 and jobs.work(restarted, once=True) == 1
+    assert len(rendered) == 1  # the same walk's preview exists: not rendered twice
+    client.post(f"/researcher/studies/{study_id}/participants/{person.id}/withdraw",
+                data={"csrf_token": token_of(client, f"/researcher/studies/{study_id}")})
+    assert not jobs.preview_folder(app, person.id).exists()  # it showed their gait
+
+
+def test_an_orphaned_preview_job_is_taken_over_and_a_failure_reaches_the_page(tmp_path, shared_data):
+    def broken(spec, out_path, context):
+        raise RuntimeError("no GL context")
+
+    app = create_app(make_config(tmp_path, STIMULUS_RENDERER=broken, JOB_RUNNER="worker", JOB_STALE_AFTER_S=1))
+    client = logged_in(app)
+    study_id, person = _preview_study(client, app, shared_data, tmp_path)
+    with app.app_context():
+        s = db.session()
+        job = s.scalar(select(Job).where(Job.kind == jobs.PREVIEW))
+        job.status, job.heartbeat_at = "running", datetime.now(UTC) - timedelta(minutes=5)  # its worker died
+        s.commit()
+        job_id = job.id
+    assert "Preview rendering" in client.get(f"/researcher/studies/{study_id}").text
+    assert jobs.pending(app) == [job_id] and jobs.work(app, once=True) == 1
+    page = client.get(f"/researcher/studies/{study_id}").text
+    assert "Preview failed: RuntimeError: no GL context" in page and "Preview on their avatar" in page
 
 
 def test_progress_counts_drop_outs_and_draws_the_gaitweb(app, client):

@@ -1,4 +1,5 @@
-// Researcher study page: live progress of the study and of its stimulus job, polled from the JSON API.
+// Researcher study page: live progress of the study, of its stimulus job and of walk previews being
+// rendered, polled from the JSON API.
 "use strict";
 
 async function fetchJSON(url) {
@@ -35,7 +36,31 @@ function pollJob(job) {
   }, 1000);
 }
 
+function pollPreview(note) {  // a walk preview the worker is rendering: show it once its job is done
+  const timer = setInterval(async () => {
+    const data = await fetchJSON(note.dataset.previewJob);
+    if (!data || ["queued", "running"].includes(data.status)) return;
+    clearInterval(timer);
+    if (data.status !== "done") {
+      note.className = "error";
+      note.textContent = `Preview failed: ${data.message}`;
+      return;
+    }
+    const details = document.createElement("details");
+    details.className = "preview";
+    details.open = true;
+    const summary = document.createElement("summary");
+    summary.textContent = "Walk on their avatar";
+    const video = document.createElement("video");
+    Object.assign(video, {controls: true, muted: true, playsInline: true, preload: "metadata", width: 480,
+                          src: note.dataset.previewSrc});
+    details.append(summary, video);
+    note.replaceWith(details);
+  }, 2000);
+}
+
 document.addEventListener("DOMContentLoaded", () => {
+  document.querySelectorAll("[data-preview-job]").forEach(pollPreview);
   const progress = document.getElementById("progress");
   if (progress) pollProgress(progress);
   const job = document.getElementById("job");
