@@ -6,6 +6,10 @@ PIP := $(VENV)/bin/pip
 APT_PACKAGES := libegl1 libgl1 libgles2 libosmesa6 libglx-mesa0 libegl-mesa0 libgbm1 \
     chromium chromium-driver postgresql ffmpeg
 STAMP := $(VENV)/.installed
+# wapiti (the web scanner of `make reliability`) pins older Flask and SQLAlchemy than the project needs, so
+# it gets its own environment instead of the test extras.
+WAPITI_VENV ?= .venv-wapiti
+WAPITI_VERSION := 3.2.3
 
 .PHONY: setup system-packages demo test lint reliability bench clean
 
@@ -40,8 +44,13 @@ test: setup
 lint: setup
 	$(VENV)/bin/ruff check .
 
-reliability: setup
-	$(VENV)/bin/python -m bench.reliability $(RELIABILITY_ARGS)
+reliability: setup $(WAPITI_VENV)/.installed
+	GAITWEB_WAPITI=$(CURDIR)/$(WAPITI_VENV)/bin/wapiti $(VENV)/bin/python -m bench.reliability $(RELIABILITY_ARGS)
+
+$(WAPITI_VENV)/.installed:
+	test -x $(WAPITI_VENV)/bin/python || python3 -m venv $(WAPITI_VENV)
+	$(WAPITI_VENV)/bin/pip install -q wapiti3==$(WAPITI_VERSION)
+	touch $@
 
 # Every script in bench/ (each prints its figures beside an in-process baseline).
 bench: setup
@@ -49,4 +58,4 @@ bench: setup
 	  echo "== bench/$$n"; $(PY) -m bench.$$n || exit 1; done
 
 clean:
-	rm -rf $(VENV) .pytest_cache gaitweb-demo
+	rm -rf $(VENV) $(WAPITI_VENV) .pytest_cache gaitweb-demo

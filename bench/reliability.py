@@ -2,7 +2,8 @@
 the full form, concurrency, schema-upgrade and backup) checks, with one line per figure and a verdict.
 
 Printed: participants and answers under load, kills survived, answers lost (must be 0), duplicates (must be
-0), fuzz cases tried per reader and failures (must be 0), and every check with PASS/FAIL. Exits 1 when
+0), fuzz cases tried per reader and failures (must be 0), every check with PASS/FAIL, and the figures of each
+wapiti scan (what it reached, requests, findings, time; its report stays in ``--reports``). Exits 1 when
 anything failed. Everything runs on 127.0.0.1 in temporary folders, bounded in time.
 
     .venv/bin/python -m bench.reliability            # full: about 2–4 min on 2 cores
@@ -12,6 +13,7 @@ anything failed. Everything runs on 127.0.0.1 in temporary folders, bounded in t
 from __future__ import annotations
 
 import argparse
+import json
 import os
 import subprocess
 import sys
@@ -28,17 +30,19 @@ from reliability_support import MEMORY_LIMIT, READERS, crash_run, fuzz_reader  #
 
 SECURITY_TESTS = ["tests/test_security_web.py", "tests/test_study_security.py"]
 MORE_TESTS = ["tests/test_reliability_concurrency.py", "tests/test_migrations.py", "tests/test_backup.py"]
-FORMS = {  # participants, kills, load seconds, fuzz cases per reader, fuzz seconds per reader, test files
-    "short": (12, 2, 12.0, 60, 8.0, SECURITY_TESTS),
-    "full": (40, 4, 45.0, 600, 45.0, SECURITY_TESTS + MORE_TESTS),
+FORMS = {  # participants, kills, load seconds, fuzz cases per reader, fuzz seconds per reader, test files,
+    # seconds per wapiti attack module
+    "short": (12, 2, 12.0, 60, 8.0, SECURITY_TESTS, 6.0),
+    "full": (40, 4, 45.0, 600, 45.0, SECURITY_TESTS + MORE_TESTS, 20.0),
 }
 
 
-def run_checks(files: list[str], scratch: Path) -> list[tuple[str, str, str]]:
-    """Run pytest on ``files``; (file, check, PASS|FAIL|SKIP) per test, from its JUnit report."""
+def run_checks(files: list[str], scratch: Path, env: dict[str, str]) -> list[tuple[str, str, str]]:
+    """Run pytest on ``files`` with ``env`` added to the environment; (file, check, PASS|FAIL|SKIP) per test,
+    from its JUnit report."""
     report = scratch / "checks.xml"
     subprocess.run([sys.executable, "-m", "pytest", "-q", "-p", "no:cacheprovider", f"--junitxml={report}", *files],
-                   cwd=ROOT, capture_output=True, text=True)
+                   cwd=ROOT, capture_output=True, text=True, env={**os.environ, **env})
     if not report.is_file():
         return [(" ".join(files), "pytest did not run", "FAIL")]
     checks = []
@@ -50,13 +54,30 @@ def run_checks(files: list[str], scratch: Path) -> list[tuple[str, str, str]]:
     return checks
 
 
+def print_scans(reports: Path) -> None:
+    """One line per wapiti scan the checks ran (tests/scan_support.py wrote their figures)."""
+    summaries = [json.loads(path.read_text()) for path in sorted(reports.glob("wapiti-*.summary.json"))]
+    print(f"\nwapiti scans ({len(summaries)}) — modules {', '.join(summaries[0]['modules']) if summaries else '—'}; "
+          f"reports in {reports}")
+    print(f"  {'scan':12s} {'urls+forms':>10s} {'requests':>9s} {'2xx/3xx':>8s} {'4xx':>5s} {'5xx':>4s} "
+          f"{'findings':>9s} {'seconds':>8s}")
+    for scan in summaries:
+        codes = {int(code): n for code, n in scan["statuses"].items()}
+        print(f"  {scan['scan']:12s} {scan['urls_and_forms']:10d} {scan['requests']:9d} "
+              f"{sum(n for c, n in codes.items() if c < 400):8d} {sum(n for c, n in codes.items() if 400 <= c < 500):5d} "
+              f"{sum(n for c, n in codes.items() if c >= 500):4d} "
+              f"{sum(len(v) for v in (scan['vulnerabilities'] | scan['anomalies']).values()):9d} {scan['seconds']:8.1f}")
+
+
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--short", action="store_true", help="the CI form (< 3 minutes)")
     parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--reports", type=Path, default=ROOT / "bench" / "out" / "reliability",
+                        help="folder for the attack tools' reports (kept)")
     args = parser.parse_args()
     form = "short" if args.short else "full"
-    participants, kills, seconds, cases, fuzz_s, test_files = FORMS[form]
+    participants, kills, seconds, cases, fuzz_s, test_files, module_s = FORMS[form]
     began = time.monotonic()
     print(f"gaitweb reliability ({form}): 127.0.0.1 only, {os.cpu_count()} CPU cores")
     failed = False
@@ -97,11 +118,15 @@ def main() -> int:
         print(f"  total cases {sum(r['cases'] for r in results)}, failures {sum(len(r['failures']) for r in results)} "
               "(must be 0)")
 
-        checks = run_checks(test_files, scratch)
+        for old_report in args.reports.glob("wapiti-*.json"):  # the last run's reports
+            old_report.unlink()
+        checks = run_checks(test_files, scratch, {"GAITWEB_SCAN_REPORTS": str(args.reports),
+                                                  "GAITWEB_WAPITI_MODULE_S": str(module_s)})
         print(f"\nchecks ({len(checks)}) — {', '.join(Path(f).stem for f in test_files)}")
         for source, name, outcome in checks:
             failed |= outcome == "FAIL"
             print(f"  {outcome:4s}  {name}  [{source}]")
+        print_scans(args.reports)
 
     print(f"\n{'FAILED' if failed else 'PASSED'}: reliability ({form}) in {time.monotonic() - began:.0f} s")
     return 1 if failed else 0

@@ -1,7 +1,9 @@
 """Hostile input to the web app, one test per rule (each listed by ``make reliability``): path traversal in
 video and static URLs and in uploaded file names, HTML/JS in participant codes, study texts and file names
 (escaped everywhere, no inline script, CSP forbids it), mislabelled uploads, answers and form values out of
-range, of the wrong type or for another participant's trial (400 and nothing stored), IDOR on trials."""
+range, of the wrong type or for another participant's trial (400 and nothing stored), IDOR on trials; and
+the attack tools, offline on 127.0.0.1: sqlmap, and wapiti logged out, as a participant and as a researcher
+(tests/scan_support.py)."""
 
 from __future__ import annotations
 
@@ -16,11 +18,14 @@ from html.parser import HTMLParser
 from pathlib import Path
 
 import pytest
+import scan_support
+from flask import redirect, request
+from markupsafe import Markup
 from sqlalchemy import event, func, select
 from study_support import build_study, csrf_of, enter, make_config, stored_answers, trial_of
 from werkzeug.serving import make_server
 
-from study import create_app, db, operations
+from study import create_app, db, operations, security
 from study.models import Participant, Study
 
 XSS = '<script>alert("gw")</script><img src=x onerror=alert(1)>'
@@ -374,3 +379,96 @@ def test_sqlmap_finds_no_injection_in_login_entry_urls_and_the_api(tmp_path):
     finally:
         server.shutdown()
     assert stored_answers(app) <= 1  # at most the scanner's one honest answer
+
+
+def _session_cookie(client) -> str:
+    return f"session={client.get_cookie('session').value}"
+
+
+def _wapiti_researcher(app, study_id: int, links: dict, base: str) -> dict:
+    """Logged in as a researcher: the session cookie of a login through the form (same address and browser
+    name as the scanner, which Flask-Login's strong session protection checks); the logout is left out."""
+    client = app.test_client()
+    client.environ_base["HTTP_USER_AGENT"] = SCANNER_AGENT
+    with app.app_context():
+        operations.create_admin(db.session(), "wapiti-check", "a long enough password")
+    login = url(app, "researcher.login")
+    assert client.post(login, data={"username": "wapiti-check", "password": "a long enough password",
+                                    "csrf_token": csrf_of(client.get(login).text)}).status_code == 302
+    return {"start": f"{base}/researcher/", "cookie": _session_cookie(client), "user_agent": SCANNER_AGENT,
+            "excludes": (f"{base}{url(app, 'researcher.logout')}",), "must_attack": f"GET {base}/researcher/studies/{study_id}"}
+
+
+def _wapiti_participant(app, study_id: int, links: dict, base: str) -> dict:
+    """A participant who followed their invitation link (token URL) and consented: the scan starts from the
+    link with their session, so the demographics form (which shows its values back on an error) is
+    attacked; the withdrawal is left out (it would end the session). The consent form is not scanned: its
+    one field takes two values, and the first answer (wapiti's own submission) ends that step."""
+    client = app.test_client()
+    page = client.get(links["B"].replace("http://localhost", ""), follow_redirects=True)
+    client.post("/p/consent", data={"consent": "agree", "csrf_token": csrf_of(page.text)})
+    return {"start": f"{base}/p/", "starts": (links["B"].replace("http://localhost", base),),
+            "cookie": _session_cookie(client), "excludes": (f"{base}/p/withdraw",),
+            "must_attack": f"POST {base}/p/demographics"}
+
+
+def _wapiti_logged_out(app, study_id: int, links: dict, base: str) -> dict:
+    """No account and no invitation: the login form (with the session a browser gets from the login page,
+    whose CSRF token the form carries), an unknown invitation token and a recruitment-platform entry URL
+    with an unknown id."""
+    client = app.test_client()
+    client.get(url(app, "researcher.login"))
+    platform = f"{base}/p/enter/{study_id}/prolific?PROLIFIC_PID=nobody&STUDY_ID=s1&SESSION_ID=x1"
+    return {"start": f"{base}/", "starts": (f"{base}/p/{'x' * 32}", platform), "cookie": _session_cookie(client),
+            "must_attack": f"POST {base}/researcher/login"}
+
+
+SCANNER_AGENT = "gaitweb-wapiti-check"
+
+
+def needs_wapiti() -> None:
+    if not Path(scan_support.WAPITI).is_file():
+        pytest.skip("wapiti is not installed (make reliability installs it into .venv-wapiti)")
+WAPITI_ROLES = {"logged out": _wapiti_logged_out, "participant": _wapiti_participant, "researcher": _wapiti_researcher}
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("role", list(WAPITI_ROLES))
+def test_wapiti_finds_no_vulnerability(role, tmp_path, monkeypatch):
+    """wapiti (offline, against this app on 127.0.0.1) crawls what ``role`` can reach and attacks every URL
+    and form found for SQL injection, reflected and stored XSS, path traversal, open redirect and CRLF
+    injection, each module bounded in time; any vulnerability, or an internal server error (wapiti's
+    anomaly), fails. The login budget is widened for the scan (the limiter has its own tests), so the
+    attacks on the login form reach the login code instead of a 429."""
+    needs_wapiti()
+    monkeypatch.setattr(security, "LOGIN_FREE_FAILURES", 10**6)
+    app = create_app(make_config(tmp_path))
+    study_id, links = build_study(app, [("A", "female"), ("B", "female")], n_2afc_pairs=1)
+    with scan_support.served(app) as target:
+        scan = WAPITI_ROLES[role](app, study_id, links, target.base)
+        must_attack = scan.pop("must_attack")
+        found = scan_support.wapiti_scan(role.replace(" ", "-"), target, **scan,
+                                         reports=scan_support.reports_folder(tmp_path))
+    assert found["returncode"] == 0, found["output_tail"]
+    assert found["modules_run"] == list(scan_support.WAPITI_MODULES), found["output_tail"]
+    assert must_attack in found["attacked"], found["attacked"]  # the role's own pages were reached
+    assert found["vulnerabilities"] == {} and found["anomalies"] == {}, found["report"]
+
+
+@pytest.mark.slow
+def test_the_wapiti_scan_fails_on_a_planted_reflected_xss_and_open_redirect(tmp_path):
+    """The harness can fail: a page added to the app that echoes a parameter unescaped and redirects to
+    any URL is reported (so a clean report of the real app means something)."""
+    needs_wapiti()
+    app = create_app(make_config(tmp_path))
+
+    @app.get("/planted")
+    def planted():
+        if request.args.get("to"):
+            return redirect(request.args["to"])
+        return Markup(f"<p>Hello {request.args.get('name', '')}</p><a href='/planted?to=/'>home</a>")
+
+    with scan_support.served(app) as target:
+        found = scan_support.wapiti_scan("planted", target, f"{target.base}/planted?name=bob", reports=tmp_path,
+                                         modules=("xss", "redirect"))
+    assert {"Reflected Cross Site Scripting", "Open Redirect"} <= set(found["vulnerabilities"]), found["output_tail"]
