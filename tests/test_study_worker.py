@@ -1,5 +1,6 @@
-"""Stimuli jobs run in a `gaitweb worker` process, not in the web process: the app keeps answering while a
-study renders, and a worker killed mid-job loses nothing (the next worker takes the job over)."""
+"""Stimuli jobs and walk previews run in a `gaitweb worker` process, not in the web process: the app keeps
+answering while a study renders, a worker killed mid-job loses nothing (the next worker takes the job over),
+and a preview queued by a walk upload on the dashboard is rendered by the worker."""
 
 from __future__ import annotations
 
@@ -10,9 +11,10 @@ import sys
 import time
 from pathlib import Path
 
+import imageio_ffmpeg
 import pytest
 from sqlalchemy import select
-from study_support import make_config
+from study_support import csrf_of, make_config
 
 from motion.io import save_bvh
 from motion.walker import WalkerParams, generate_walker
@@ -101,3 +103,40 @@ def test_a_killed_worker_loses_no_job(tmp_path):
     with app.app_context():
         trials = db.session().scalars(select(Trial)).all()
         assert all(jobs.video_path(app, t.video_key).is_file() for t in trials)
+
+
+def test_a_walk_preview_queued_by_the_dashboard_is_rendered_by_the_worker_process(tmp_path):
+    instance = tmp_path / "instance"
+    app = create_app(make_config(tmp_path, STIMULUS_RENDERER=None, JOB_RUNNER="worker"))
+    client = app.test_client()
+    with app.app_context():
+        s = db.session()
+        operations.create_admin(s, "alice", "correct horse battery")
+        study = operations.create_study(s, {"name": "preview", "cycles_per_clip": 1})
+        operations.import_participants(s, study, "code,gender,avatar_height\nA,female,1.60\n", "p.csv")
+        study_id, person_id = study.id, study.participants[0].id
+    login = csrf_of(client.get("/researcher/login").text)
+    client.post("/researcher/login", data={"username": "alice", "password": "correct horse battery", "csrf_token": login})
+    walk = tmp_path / "walk.bvh"
+    save_bvh(generate_walker(WalkerParams.random(3, "female"), duration_s=3.0), walk)
+    page = f"/researcher/studies/{study_id}"
+    uploaded = client.post(f"{page}/participants/{person_id}/walk", content_type="multipart/form-data",
+                           data={"csrf_token": csrf_of(client.get(page).text), "walk": (walk.open("rb"), "walk.bvh")})
+    assert uploaded.status_code == 200
+    with app.app_context():
+        job_id = db.session().scalar(select(Job.id).where(Job.kind == jobs.PREVIEW))
+    assert _status(app, job_id) == "queued"  # the upload rendered nothing
+    (instance / "config.py").write_text("RENDER_WORKERS = 1\n")
+    worker = _worker(instance)
+    try:
+        _wait_for(lambda: _status(app, job_id) not in ("queued", "running"), "the worker to render the preview")
+    finally:
+        worker.terminate()
+        worker.wait(timeout=60)
+    assert _status(app, job_id) == "done"
+    video = client.get(f"{page}/participants/{person_id}/preview.mp4")
+    assert video.status_code == 200 and video.data[4:8] == b"ftyp"
+    with app.app_context():
+        preview = jobs.preview_path(app, db.session().get(Participant, person_id))
+    frames, seconds = imageio_ffmpeg.count_frames_and_secs(str(preview))
+    assert frames > 10 and seconds > 0.5  # a whole, decodable walk video
