@@ -225,6 +225,20 @@ def test_demographics_out_of_range_or_wrong_type_store_nothing(app, links):
         assert person.reported_gender is None and person.reported_age is None
 
 
+def test_a_consent_other_than_agree_or_decline_stores_nothing(app, links):
+    """What wapiti cannot scan (its first submission answers the consent step): hostile consent values are
+    refused and the participant can still answer."""
+    client = app.test_client()
+    token = csrf_of(client.get(links["A"].replace("http://localhost", ""), follow_redirects=True).text)
+    for value in (XSS, "agree' OR '1'='1", "../../etc/passwd", "agree\r\nSet-Cookie: x=1", ""):
+        response = client.post("/p/consent", data={"consent": value, "csrf_token": token})
+        assert response.status_code == 400 and "<script>alert" not in response.text, value
+        no_inline_script(response.text)
+    with app.app_context():
+        assert db.session().scalar(select(Participant).where(Participant.code == "A")).consent is None
+    assert client.post("/p/consent", data={"consent": "agree", "csrf_token": token}).status_code == 302
+
+
 def test_trials_and_videos_of_others_are_404(app, links):
     client = app.test_client()
     enter(client, links["A"])
