@@ -38,7 +38,7 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "synthesize": ("synthesis.cli", "A personalized gait for the capture QUERY."),
     "train": ("analysis.cli", "Train the similar/dissimilar pair classifier."),
     "web": ("analysis.cli", "The gait-web: export, inspect and draw."),
-    "worker": ("study.commands", "Run the study app's background jobs (stimuli rendering) in this process."),
+    "worker": ("study.commands", "Run the study app's background jobs (stimuli and walk previews) in this process."),
 }
 
 

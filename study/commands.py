@@ -298,7 +298,7 @@ def restore_command(app, source: Path, yes: bool) -> None:
 @click.option("--port", type=int, default=5000, show_default=True)
 @click.option("--instance", type=click.Path(file_okay=False), envvar="GAITWEB_INSTANCE_PATH")
 @click.option("--worker/--no-worker", default=True, show_default=True,
-              help="Start a `gaitweb worker` process for the stimuli jobs (else jobs wait for one).")
+              help="Start a `gaitweb worker` process for the jobs: stimuli, walk previews (else they wait for one).")
 def serve(port: int, instance: str | None, worker: bool) -> None:
     """Development server on 127.0.0.1 (production: see docs/study.md for the gunicorn command)."""
     app = open_app(instance, migrate=True)
@@ -324,7 +324,7 @@ def serve_with_worker(app: Flask, port: int, worker: bool = True) -> None:
               help="Seconds between looks for new jobs.")
 @click.option("--once", is_flag=True, help="Run the pending jobs, then exit.")
 def worker(instance: str | None, poll_s: float, once: bool) -> None:
-    """Run the study app's background jobs (stimuli rendering) in this process, apart from the web workers;
+    """Run the study app's background jobs (stimuli and walk previews) in this process, apart from the web workers;
     a job it leaves unfinished (killed, restarted) is taken over by the next worker."""
     app = open_app(instance)
     stop = threading.Event()
