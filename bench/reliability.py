@@ -6,8 +6,8 @@ Printed: participants and answers under load, kills survived, answers lost (must
 wapiti scan (what it reached, requests, findings, time; its report stays in ``--reports``). Exits 1 when
 anything failed. Everything runs on 127.0.0.1 in temporary folders, bounded in time.
 
-    .venv/bin/python -m bench.reliability            # full: about 2–4 min on 2 cores
-    .venv/bin/python -m bench.reliability --short    # CI: < 3 min
+    .venv/bin/python -m bench.reliability            # full: 2–4 min on 2 cores, plus ~4.5 min of wapiti
+    .venv/bin/python -m bench.reliability --short    # CI: 14 min on a busy shared 2-core machine
 """
 
 from __future__ import annotations
@@ -71,7 +71,7 @@ def print_scans(reports: Path) -> None:
 
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--short", action="store_true", help="the CI form (< 3 minutes)")
+    parser.add_argument("--short", action="store_true", help="the CI form (smaller budgets)")
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--reports", type=Path, default=ROOT / "bench" / "out" / "reliability",
                         help="folder for the attack tools' reports (kept)")
