@@ -18,6 +18,7 @@ import os
 import re
 import shutil
 import tempfile
+from collections.abc import Iterable
 from dataclasses import asdict, dataclass, fields
 from datetime import UTC, datetime
 from importlib.metadata import PackageNotFoundError, version
@@ -444,6 +445,17 @@ def selection_record(settings: FeatureSettings, cv: dict, chosen: str) -> dict:
     return {**record, "beats_threshold": bool(beats), "reason": reason}
 
 
+def untrainable_reason(labels: Iterable[int]) -> str | None:
+    """Why a study's labels cannot train a pair model (none, or one label only: a small pilot such as the
+    4-participant demo can call every pair "dissimilar"), or None when they hold both."""
+    found = set(np.asarray(list(labels), dtype=int).tolist())
+    if not found:
+        return "no labelled pair"
+    if len(found) < 2:
+        return f"every labelled pair is {'similar' if found == {SIMILAR} else 'dissimilar'}"
+    return None
+
+
 def train(webs: list[str | os.PathLike], motions_dir: str | os.PathLike, out: str | os.PathLike, *,
           settings: FeatureSettings | None = None, previous: str | os.PathLike | None = None,
           n_repeats: int = 6, seed: int = 0, n_boot: int = 1000,
@@ -473,9 +485,8 @@ def train(webs: list[str | os.PathLike], motions_dir: str | os.PathLike, out: st
     pairs, labels = pairs[keep], labels[keep]
     data = PairData(table, pairs, labels, gait_ids)
 
-    if len(np.unique(labels)) < 2:
-        raise GaitwebError(f"train: every labelled pair of {', '.join(map(str, webs))} has the same label; "
-                           "a classifier needs similar and dissimilar pairs")
+    if (why := untrainable_reason(labels)) is not None:
+        raise GaitwebError(f"train: {', '.join(map(str, webs))}: {why}; a classifier needs similar and dissimilar pairs")
     requested = MODEL_CHOICES[settings.model]
     try:
         reports = evaluate(data, baseline_models(settings.classifier(seed)), n_repeats=n_repeats, seed=seed, n_boot=n_boot,

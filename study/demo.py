@@ -8,8 +8,9 @@ Steps (each reuses what an earlier run left in the demo folder):
 3. stimuli — every pair video rendered through the renderer's cache, with a progress bar;
 4. access — an admin account (the password is printed once, at creation) and participant links;
 5. ``--simulate`` — simulated participants answer through the real participant API, then the gait-web
-   is exported, analysed and used to train a model, and a noisy capture of a new walker is turned
-   into a personalized gait and rendered;
+   is exported, analysed and used to train a model (when its answers hold both labels: a small demo's
+   may all say "dissimilar", and then the gait is blended without a model, as the demo says), and a noisy
+   capture of a new walker is turned into a personalized gait and rendered;
 6. the server, on 127.0.0.1 (unless ``--no-serve``).
 """
 
@@ -240,7 +241,7 @@ def _post_answer(client, token: str, trial_id: int, question: str, value: int, e
 def run_pipeline(app, study_id: int, folder: Path, walks: dict[str, Path], seed: int) -> dict[str, Path]:
     """Export → analysis report → model → personalized gait from a noisy capture → its video."""
     from analysis.gaitweb import GaitWeb
-    from analysis.models import load_model
+    from analysis.models import load_model, untrainable_reason
     from analysis.report import build_report, write_report
     from motion.noise import kinect_capture, write_kinect_json
     from motion.walker import WalkerParams, generate_walker
@@ -263,7 +264,8 @@ def run_pipeline(app, study_id: int, folder: Path, walks: dict[str, Path], seed:
     if first_video:
         out["pair video"] = jobs.video_path(app, first_video)
     report_dir = results / "report"
-    write_report(build_report(GaitWeb.read(out["gaitweb"]), inputs=[str(out["gaitweb"])]), report_dir)
+    web = GaitWeb.read(out["gaitweb"])
+    write_report(build_report(web, inputs=[str(out["gaitweb"])]), report_dir)
     out["report"] = report_dir / "report.html"
 
     motions_dir = results / "walks"
@@ -272,24 +274,30 @@ def run_pipeline(app, study_id: int, folder: Path, walks: dict[str, Path], seed:
         target = motions_dir / f"{code}{path.suffix}"
         if not target.exists():
             shutil.copyfile(path, target)
-    model_dir = _trained_model(out["gaitweb"], motions_dir, results / "models" / "demo", seed)
-    out["model card"] = model_dir / "card.json"
+    untrainable = untrainable_reason(label for _, _, label in web.labelled_pairs())
+    model_dir = None if untrainable else _trained_model(out["gaitweb"], motions_dir, results / "models" / "demo", seed)
+    if model_dir is None:
+        click.echo(f"model: not trained ({untrainable}); the personalized gait is blended without a similarity filter")
+    else:
+        out["model card"] = model_dir / "card.json"
 
     out["noisy capture"] = results / "newcomer_kinect.json"
     out["synthesized BVH"] = results / "newcomer_personalized.bvh"
     out["synthesis report"] = results / "newcomer_synthesis.json"
     out["synthesized video"] = results / "newcomer_personalized.mp4"
     out["comparison video"] = results / "newcomer_clean_vs_personalized.mp4"
-    if _synthesized_with(out["synthesis report"]) == str(model_dir) and out["comparison video"].exists():
+    synthesized_with = str(model_dir) if model_dir is not None else "no model"
+    if _synthesized_with(out["synthesis report"]) == synthesized_with and out["comparison video"].exists():
         return out
     newcomer = generate_walker(WalkerParams.random(seed + 999, "female"), duration_s=WALK_SECONDS)
     write_kinect_json(kinect_capture(newcomer, seed=seed), out["noisy capture"])
-    personalized, report = synthesize(out["noisy capture"], GaitDatabase.open(motions_dir), load_model(model_dir),
+    model = load_model(model_dir) if model_dir is not None else None
+    personalized, report = synthesize(out["noisy capture"], GaitDatabase.open(motions_dir), model,
                                       output=out["synthesized BVH"])
     avatar = default_avatar({"gender": "female", "height": newcomer.meta["walker"]["height_m"]})
     render_clip(personalized, avatar, out["synthesized video"])
     render_pair(newcomer, personalized, avatar, out["comparison video"])
-    out["synthesis report"].write_text(json.dumps({"model": str(model_dir), **report}, indent=2, default=str))
+    out["synthesis report"].write_text(json.dumps({"model": synthesized_with, **report}, indent=2, default=str))
     return out
 
 

@@ -169,6 +169,33 @@ def test_a_pilot_too_small_for_cross_validation_still_trains(tmp_path):
     assert load_model(result.model_dir).card["counts"]["gaits"] <= 6
 
 
+def test_a_pilot_with_one_label_only_is_refused_in_one_line(tmp_path, capsys):
+    """Four participants who each judged one gait "own much better", i.e. dissimilar (the 4-participant demo's
+    answers at seed 0 were all dissimilar): training
+    says so in one line, exit 2, no model folder; `untrainable_reason` is what the demo checks first."""
+    from analysis.models import untrainable_reason
+
+    import pandas as pd
+
+    from analysis.gaitweb import GaitWeb
+
+    pilot = simulate_study(4, 1, seed=0)
+    pilot.write_motions(tmp_path / "motions")
+    answers = pd.read_csv(pilot.to_csv(tmp_path / "simulated.csv"))
+    own_much_better = np.where(answers["own_side"] == "left", 1, 7)     # the screen's 1 is "Left much better"
+    answers["response"] = np.where(answers["question"] == "Q2", own_much_better, answers["response"])
+    answers.to_csv(tmp_path / "pilot.csv", index=False)
+    labels = [lab for _, _, lab in GaitWeb.from_responses_csv(tmp_path / "pilot.csv").labelled_pairs()]
+    assert len(labels) >= 3 and set(labels) == {-SIMILAR}
+    code, _, err = run_cli(["train", str(tmp_path / "pilot.csv"), "--motions", str(tmp_path / "motions"),
+                            "-o", str(tmp_path / "m")], capsys)
+    assert code == 2 and err.count("\n") == 1 and "every labelled pair is dissimilar" in err, err
+    assert not (tmp_path / "m").exists()
+    assert untrainable_reason([]) == "no labelled pair"
+    assert untrainable_reason([SIMILAR, SIMILAR]) == "every labelled pair is similar"
+    assert untrainable_reason([SIMILAR, -SIMILAR]) is None
+
+
 def test_two_studies_with_overlapping_codes_train_and_retrain(tmp_path):
     """Two simulated studies as the CLI makes them (codes P001… in both, different people), each study's
     walks in MOTIONS/STUDY/: v1 on s1, v2 on both, with the robust-weighted descriptor and the paper MLP."""
