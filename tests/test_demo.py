@@ -1,5 +1,6 @@
 """`gaitweb demo --simulate --no-serve`, reduced to 4 participants: the pipeline end to end, and a rerun
-that reuses what exists."""
+that reuses what exists. Seed 5: its four simulated answers hold both labels, so a model is trained (at seed 0
+all four are "dissimilar"; the installed-wheel test runs that case, where the demo goes on without a model)."""
 
 from __future__ import annotations
 
@@ -16,7 +17,7 @@ pytestmark = [pytest.mark.slow, pytest.mark.xdist_group("render")]
 
 def run_demo(folder, *extra):
     return subprocess.run([sys.executable, "-c", "from study.cli import main; main()", "demo", "--dir", str(folder),
-                           "--participants", "4", "--simulate", "--no-serve", *extra],
+                           "--participants", "4", "--seed", "5", "--simulate", "--no-serve", *extra],
                           capture_output=True, text=True, timeout=900)
 
 

@@ -76,3 +76,6 @@ def test_installed_demo_runs_end_to_end(installed):
     demo = installed["cwd"] / "demo"
     assert list(demo.rglob("*.mp4")), "the installed demo rendered no video"
     assert list(demo.rglob("report.html")), "the installed demo wrote no analysis report"
+    # seed 0's four simulated answers are all "dissimilar": no model, and the demo says so and goes on
+    assert "model: not trained (every labelled pair is dissimilar)" in out.stdout, out.stdout[-3000:]
+    assert list(demo.rglob("newcomer_personalized.bvh")), "the installed demo synthesized no gait"
