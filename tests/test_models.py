@@ -173,11 +173,10 @@ def test_a_pilot_with_one_label_only_is_refused_in_one_line(tmp_path, capsys):
     """Four participants who each judged one gait "own much better", i.e. dissimilar (the 4-participant demo's
     answers at seed 0 were all dissimilar): training
     says so in one line, exit 2, no model folder; `untrainable_reason` is what the demo checks first."""
-    from analysis.models import untrainable_reason
-
     import pandas as pd
 
     from analysis.gaitweb import GaitWeb
+    from analysis.models import untrainable_reason
 
     pilot = simulate_study(4, 1, seed=0)
     pilot.write_motions(tmp_path / "motions")

@@ -71,7 +71,8 @@ def test_installed_render_check(installed):
 
 
 def test_installed_demo_runs_end_to_end(installed):
-    out = run_installed(installed, "demo", "--participants", "4", "--simulate", "--no-serve", "--dir", "demo")
+    out = run_installed(installed, "demo", "--participants", "4", "--simulate", "--no-serve", "--dir", "demo",
+                        timeout=900)   # a hang guard, as in test_demo.py: at load ~7 this demo took over 600 s
     assert out.returncode == 0, out.stdout[-3000:] + out.stderr[-3000:]
     demo = installed["cwd"] / "demo"
     assert list(demo.rglob("*.mp4")), "the installed demo rendered no video"
