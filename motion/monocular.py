@@ -58,6 +58,9 @@ OBLIQUE_WINDOW_S = 1.5       # σ-window over which the walk's angle to the imag
 _SAGITTAL_BONES = tuple((f"{s}_{a}", f"{s}_{b}") for s in ("left", "right")
                         for a, b in (("hip", "knee"), ("knee", "ankle"), ("ankle", "heel"), ("ankle", "foot_index")))
 CROSSING_SHARE = 0.25        # the rhythm is clear of a crossing above this share of its typical size
+CROSSING_DEPTH = 0.3         # a crossing of the legs: the feet's separation dips below this share of its typical size
+CROSSING_GAP = (0.6, 1.5)    # consecutive crossings this many half strides apart are regular
+MIN_REGULAR_CROSSINGS = 4    # crossings in a row, regularly spaced, from which they decide the labels
 SCALE_SMOOTH_S = 0.5         # σ of the smoothing of the image → metres scale
 MAX_FOOT_SPEED = 3.0         # m/s relative to the pelvis; faster is a label glitch (clipped)
 STANCE_SMOOTH_S = 0.04       # σ of the smoothing of the feet's velocities relative to the pelvis
@@ -443,6 +446,60 @@ def leg_phase_swaps(world: np.ndarray, landmarks: tuple[str, ...], fps: float) -
     return median_filter(flips, size=3, mode="nearest")
 
 
+def leg_crossing_swaps(world: np.ndarray, landmarks: tuple[str, ...], fps: float) -> np.ndarray:
+    """(F,) frames whose legs' image-plane coordinates (x, y) belong to the other leg, from the crossings.
+
+    In a side view the legs cross twice a stride, and the fore-aft separation changes sign at every
+    crossing. The pose model often "bounces" the legs instead: the separation dips to zero and comes back
+    with the same sign, the leading leg always labelled the same. Where the model bounces at most crossings,
+    the stride's rhythm (:func:`leg_phase_swaps`) has no reliable phase to follow, but the crossings are
+    still plain: the dips of the separation's size towards zero (below ``CROSSING_DEPTH`` of its typical
+    size), half a stride apart. Over a run of at least ``MIN_REGULAR_CROSSINGS`` regularly spaced crossings
+    (``CROSSING_GAP`` half strides apart) the sign must alternate from one crossing to the next; the
+    labelling that does so and agrees best with the labels as given (weighted by the separation) is kept,
+    and frames that disagree with it are exchanged. Elsewhere (turns, stops, front views, whose feet never
+    meet in the image) nothing changes."""
+    from scipy.signal import find_peaks
+
+    n = len(world)
+    flips = np.zeros(n, bool)
+    fore_aft = _fore_aft_separation(world, landmarks)
+    if n < 3 or not np.isfinite(fore_aft).all():
+        return flips
+    half = fps / (2 * stride_frequency(fore_aft, fps))
+    size = gaussian_filter1d(np.abs(fore_aft), 1.0, mode="nearest")
+    typical = np.percentile(size, 90)
+    if not typical > 0:
+        return flips
+    dips, _ = find_peaks(-size, distance=max(1, int(CROSSING_GAP[0] * half)), prominence=CROSSING_DEPTH * typical)
+    dips = dips[size[dips] <= CROSSING_DEPTH * typical]
+    regular = (np.diff(dips) >= CROSSING_GAP[0] * half) & (np.diff(dips) <= CROSSING_GAP[1] * half)
+    for a, b in true_runs(regular):          # gaps a..b-1 regular: crossings dips[a..b]
+        if b - a + 1 < MIN_REGULAR_CROSSINGS:
+            continue
+        start, stop = dips[a], dips[b]
+        # half a stride beyond the run's first and last crossings, where no other crossing comes first
+        start = max(0, int(start - half), dips[a - 1] if a > 0 else 0)
+        stop = min(n, int(stop + half) + 1, dips[b + 1] if b + 1 < len(dips) else n)
+        template = np.ones(stop - start)
+        for d in dips[a:b + 1]:
+            template[d - start:] *= -1
+        observed = fore_aft[start:stop]
+        template *= 1.0 if np.dot(observed, template) >= 0 else -1.0
+        flips[start:stop] = np.sign(observed) * template < 0
+    return flips
+
+
+def label_legs(world: np.ndarray, landmarks: tuple[str, ...], fps: float) -> np.ndarray:
+    """``world`` (F, L, 3) with the legs' image-plane x, y exchanged back where the model gave them to the
+    other leg, in three passes: jumps (:func:`leg_label_flips`), the stride's rhythm
+    (:func:`leg_phase_swaps`), the crossings (:func:`leg_crossing_swaps`)."""
+    for find in (lambda w: leg_label_flips(w, landmarks), lambda w: leg_phase_swaps(w, landmarks, fps),
+                 lambda w: leg_crossing_swaps(w, landmarks, fps)):
+        world = _swap_leg_xy(world, find(world), landmarks)
+    return world
+
+
 def oblique_angle(world: np.ndarray, model_world: np.ndarray, landmarks: tuple[str, ...], fps: float) -> np.ndarray:
     """(F,) the walk's angle α to the image plane (radians, 0 for a side view, at most ``MAX_OBLIQUE_DEG``)
     from the shoulders' width: the shoulder line is square to the walk, so the image shows its width W
@@ -503,9 +560,7 @@ def _stretch_motion(track, shift: np.ndarray, stretch: tuple[int, int], scale: f
     a, b = stretch
     times = track.times[a:b]
     rate = 1.0 / max(float(np.median(np.diff(times))), 1e-3) if len(times) > 1 else 30.0
-    world = remove_spikes(image_plane_world(track, stretch), rate)
-    world = _swap_leg_xy(world, leg_label_flips(world, track.landmarks), track.landmarks)
-    world = _swap_leg_xy(world, leg_phase_swaps(world, track.landmarks, rate), track.landmarks)
+    world = label_legs(remove_spikes(image_plane_world(track, stretch), rate), track.landmarks, rate)
     angle = oblique_angle(world, track.world[a:b], track.landmarks, rate)
     world = sagittal_depth(world, track.landmarks, angle, _depth_sign(track, shift, stretch, rate)) * scale
     visibility = track.image[a:b, :, 2]

@@ -61,6 +61,51 @@ def pyrender_module() -> ModuleType:
 
 SHADER_DIR = Path(__file__).parent / "shaders"
 
+_scene_class: type | None = None
+
+
+def ordered_scene(**kwargs):
+    """A ``pyrender.Scene`` (same arguments) that hands its mesh and light nodes to the renderer in the order
+    they were added. pyrender keeps them in sets, which iterate in the order of the nodes' ids (memory
+    addresses, different in every process): the lights' order in the shader changes the rounding of their
+    sum, and meshes at equal camera distance or depth are drawn in a different order, so the same scene
+    rendered in two processes differed in a few pixels a frame. After H.264 and the pose model that was
+    enough to change a captured walk from 9 of 9 gait cycles to 3 (tests/test_capture_video.py)."""
+    global _scene_class
+    if _scene_class is None:
+        pyrender = pyrender_module()
+
+        class OrderedScene(pyrender.Scene):
+            def __init__(self, *args, **kw):
+                self._added: dict = {}
+                self._next_index = 0
+                super().__init__(*args, **kw)
+
+            def add_node(self, node, parent_node=None):
+                if node not in self._added:
+                    self._added[node] = self._next_index
+                    self._next_index += 1
+                return super().add_node(node, parent_node)
+
+            def remove_node(self, node):
+                super().remove_node(node)
+                for gone in [n for n in self._added if n not in self.nodes]:
+                    del self._added[gone]
+
+            def _in_order(self, nodes) -> list:
+                return sorted(nodes, key=lambda n: self._added.get(n, -1))
+
+            @property
+            def mesh_nodes(self) -> list:
+                return self._in_order(super().mesh_nodes)
+
+            @property
+            def light_nodes(self) -> list:
+                return self._in_order(super().light_nodes)
+
+        _scene_class = OrderedScene
+    return _scene_class(**kwargs)
+
 
 class SharedRenderer:
     """The process's ``OffscreenRenderer`` for one frame size, safe to use from several threads.
@@ -121,7 +166,7 @@ def check_gl(width: int = 64, height: int = 48) -> dict:
 
     pyrender = pyrender_module()
     renderer = offscreen_renderer(width, height)
-    scene = pyrender.Scene(bg_color=[0.0, 0.0, 0.0, 1.0], ambient_light=[0.2, 0.2, 0.2])
+    scene = ordered_scene(bg_color=[0.0, 0.0, 0.0, 1.0], ambient_light=[0.2, 0.2, 0.2])
     material = pyrender.MetallicRoughnessMaterial(baseColorFactor=[1.0, 0.2, 0.2, 1.0])
     scene.add(pyrender.Mesh.from_trimesh(trimesh.creation.box((1.0, 1.0, 1.0)), material=material))
     pose = np.eye(4)

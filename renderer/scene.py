@@ -19,7 +19,7 @@ from motion.errors import GaitwebError
 from motion.motion import joint_transforms
 
 from .avatar import Avatar, RigidAvatar, parse_colour
-from .gl import offscreen_renderer, pyrender_module
+from .gl import offscreen_renderer, ordered_scene, pyrender_module
 
 
 class RenderSettingsError(GaitwebError):
@@ -282,7 +282,7 @@ def render_frames(actors: list[Actor], settings: RenderSettings) -> Iterator[np.
     n_frames = min(a.motion.n_frames for a in actors)
     bg = parse_colour(settings.background, "background")
     floor_colour = parse_colour(settings.floor, "floor")
-    scene = pyrender.Scene(bg_color=[*bg, 1.0], ambient_light=[0.38, 0.38, 0.4])
+    scene = ordered_scene(bg_color=[*bg, 1.0], ambient_light=[0.38, 0.38, 0.4])
     motions = [a.motion[:n_frames] for a in actors]
     centre, direction = camera_path(motions, settings.fps)
     subject_height = max(a.avatar.height for a in actors)

@@ -27,6 +27,8 @@ from motion.monocular import (
     _fore_aft_separation,
     _skeleton,
     find_turns,
+    label_legs,
+    leg_crossing_swaps,
     leg_label_flips,
     leg_phase_swaps,
     oblique_angle,
@@ -119,6 +121,33 @@ def test_legs_bounced_at_their_crossings_are_found_from_the_strides_rhythm():
     apart = np.abs(world[:, MEDIAPIPE_POSE_LANDMARKS.index("left_ankle"), 0]) > 0.1  # near a crossing it hardly matters
     assert (flips == wrong)[apart].mean() > 0.97 and (flips == wrong).mean() > 0.93
     assert leg_phase_swaps(world, MEDIAPIPE_POSE_LANDMARKS, fps).mean() < 0.03
+
+
+def test_legs_bounced_at_every_crossing_are_found_from_the_crossings():
+    """The rendered walk of test_rendered_walk_is_captured_like_the_walk_that_drew_it, in small: the model
+    keeps the leading leg "left" through every crossing, the separation dipping smoothly to near zero and
+    back without changing sign, so the legs' paths show no jump and the stride's rhythm has no phase to
+    follow (those two passes alone: 83 % of the frames right; the render found 2 of 9 cycles)."""
+    fps = 30.0
+    t = np.arange(int(6 * fps)) / fps
+    true = 0.3 * np.sin(2 * np.pi * 0.93 * t)
+    jitter = np.random.default_rng(2).normal(0.0, 0.01, (len(t), len(MEDIAPIPE_POSE_LANDMARKS), 3))
+    bounced = _legs(np.sqrt(true ** 2 + 0.03 ** 2)) + jitter   # the left label always on the leading leg
+    left = MEDIAPIPE_POSE_LANDMARKS.index("left_ankle")
+    apart = np.abs(true) > 0.1
+
+    def right_share(world: np.ndarray) -> float:   # which leg is which the image alone cannot tell
+        sign = np.sign(world[apart, left, 0])
+        return max((sign == np.sign(true[apart])).mean(), (sign == -np.sign(true[apart])).mean())
+
+    assert right_share(bounced) < 0.6
+    assert right_share(label_legs(bounced, MEDIAPIPE_POSE_LANDMARKS, fps)) > 0.97
+    walk = _legs(true) + jitter                                 # legs that cross are left as they are
+    assert leg_crossing_swaps(walk, MEDIAPIPE_POSE_LANDMARKS, fps)[apart].mean() < 0.03
+    assert right_share(label_legs(walk, MEDIAPIPE_POSE_LANDMARKS, fps)) > 0.97
+    # feet that never meet in the image (a front view: side by side, swaying): nothing is exchanged
+    apart_feet = _legs(0.12 + 0.04 * np.sin(2 * np.pi * 0.93 * t)) + jitter
+    assert not leg_crossing_swaps(apart_feet, MEDIAPIPE_POSE_LANDMARKS, fps).any()
 
 
 def test_an_oblique_walks_angle_comes_from_the_shoulders_and_gives_the_legs_depth():

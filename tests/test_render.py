@@ -17,7 +17,7 @@ from motion import GaitwebError
 from motion.walker import generate_walker
 from renderer.avatar import default_avatar
 from renderer.clips import render_clip, render_crowd, render_pair
-from renderer.gl import OpenGLUnavailableError, check_gl, platform
+from renderer.gl import OpenGLUnavailableError, check_gl, ordered_scene, platform, pyrender_module
 from renderer.jobs import (
     ClipJob,
     PairJob,
@@ -340,3 +340,25 @@ def test_dask_scheduler_renders_into_the_shared_cache(tmp_path):
     assert len(done) == 2 and all(s.rendered and probe(s.video)["codec"] == "h264" for s in done)
     again = render_study_stimuli(jobs, manifest.cache_dir, workers=1)  # the same cache, seen locally
     assert not any(s.rendered for s in again)
+
+
+def test_a_scene_gives_its_meshes_and_lights_in_the_order_they_were_added():
+    """pyrender keeps nodes in sets, iterated in the order of their ids (memory addresses): the same scene
+    drew a few pixels differently in each process (light sums rounded in another order, equal depths won by
+    another mesh), and after H.264 and the pose model a rendered walk's capture found 2 to 9 of its 9 cycles."""
+    pyrender = pyrender_module()
+    scene = ordered_scene(bg_color=[0.0, 0.0, 0.0, 1.0])
+    box = trimesh_box()
+    meshes = [scene.add(pyrender.Mesh.from_trimesh(box)) for _ in range(12)]
+    lights = [scene.add(pyrender.DirectionalLight(intensity=float(i + 1))) for i in range(4)]
+    assert list(scene.mesh_nodes) == meshes and list(scene.light_nodes) == lights
+    scene.remove_node(meshes[3])
+    again = scene.add(pyrender.Mesh.from_trimesh(box))   # a replaced primitive goes last, as it was added
+    assert list(scene.mesh_nodes) == [*meshes[:3], *meshes[4:], again]
+    assert isinstance(scene, pyrender.Scene) and meshes[3] not in scene._added
+
+
+def trimesh_box():
+    import trimesh
+
+    return trimesh.creation.box((0.1, 0.1, 0.1))
