@@ -195,14 +195,18 @@ def auto_candidates(models: dict[str, BaseEstimator] | None = None) -> dict[str,
 
 class SelectedPairModel(ClassifierMixin, BaseEstimator):
     """Model selection as an estimator: ``fit`` runs a grouped (by gait) ``inner_splits``-fold CV of every
-    candidate on the training pairs, keeps the one with the best macro F1 (``chosen_``; ties go to the
-    earlier candidate) and refits it on all of them. Cross-validating this estimator is nested CV: the
-    honest figure for "pick the best candidate" (the candidates' own CV tables are optimistic for the
-    winner, because the choice saw them). Ten inner repeats: one inner 3-fold split of ~19 gaits chooses
-    so noisily that the nested figure fell below the threshold's (0.547 vs 0.568, mean of 4 simulated
-    25-gait studies); with ten, 0.574 (the candidates are cheap: a threshold and a logistic regression)."""
+    candidate on the training pairs, ``inner_repeats`` times, keeps the one with the best macro F1
+    (``chosen_``; ties go to the earlier candidate) and refits it on all of them. Cross-validating this
+    estimator is nested CV: the honest figure for "pick the best candidate" (the candidates' own CV tables
+    are optimistic for the winner, because the choice saw them).
 
-    def __init__(self, candidates: dict[str, BaseEstimator] | None = None, inner_splits: int = 3,
+    Ten repeats: one inner split of ~19 gaits chooses too noisily. Five folds, not three: a grouped fold
+    trains only on the pairs with both gaits outside it, so 3 folds fit each inner model on (2/3)² ≈ 44 %
+    of the training pairs (~28 of a 25-gait study's ~64) and judge the learned metric far below the size it
+    is chosen for; 5 folds keep 64 %. Nested minus threshold, 25 simulated gaits, default judges: +0.015
+    with 3 folds, +0.030 with 5, +0.008 with 8 (seeds 0–9; 8 folds leave ~1 test pair per fold) (docs/models.md)."""
+
+    def __init__(self, candidates: dict[str, BaseEstimator] | None = None, inner_splits: int = 5,
                  inner_repeats: int = 10, seed: int = 0):
         self.candidates = candidates
         self.inner_splits = inner_splits

@@ -189,14 +189,12 @@ def test_learned_metric_beats_the_threshold_in_the_default_simulation():
 
 
 @pytest.mark.slow
-@pytest.mark.xfail(strict=True, reason="issue 11 item 4 open: over seeds 0-4 at 25 gaits the nested selection ties "
-                   "the threshold (macro F1 0.636 vs 0.636, above it in 2 of 5 studies) while the learned metric it "
-                   "chooses from is above it (0.652, 4 of 5): the inner CV on ~19 training gaits picks too noisily; "
-                   "at 100 gaits the bench has it above (0.626 vs 0.611, 4 of 5)")
 def test_default_model_beats_the_threshold_in_the_default_simulation():
     """The default model (nested grouped-CV selection) against the distance threshold in the same folds, over the
     bench's five 25-gait studies (seeds 0–4) of the default simulation: above it on average and in most studies
-    (one study's F1 swings by ±0.06, so a mean a hair above zero alone would say nothing)."""
+    (one study's F1 swings by ±0.06, so a mean a hair above zero alone would say nothing). Measured with the
+    5-fold inner CV: +0.024, +0.054, +0.017, +0.025, +0.002 (3 inner folds: −0.009, +0.018, +0.018, −0.014,
+    −0.012)."""
     runs = [grouped_macro_f1(default_study(25, seed), seed, nested=True) for seed in range(5)]
     gains = np.array([run[SELECTED_NAME] - run[THRESHOLD_NAME] for run in runs])
     print("nested − threshold per study:", np.round(gains, 4))
