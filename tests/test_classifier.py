@@ -24,6 +24,7 @@ from analysis.evaluation import (
     PairData,
     SelectedPairModel,
     _folds,
+    auto_candidates,
     class_report,
     cross_validate_pairs,
     evaluate,
@@ -175,9 +176,10 @@ def default_study(n_participants: int, seed: int = 0) -> PairData:
     return PairData(study.gaits.features("params", seed=seed), pairs, labels, study.gaits.ids)
 
 
-def grouped_macro_f1(data: PairData, seed: int, nested: bool) -> dict[str, float]:
-    """Every candidate's grouped-CV macro F1 (4 folds over gaits × 3 trials, the same folds for all)."""
-    reports = evaluate(data, protocols=("grouped",), n_repeats=3, seed=seed, n_boot=1, nested=nested)["grouped"]
+def grouped_macro_f1(data: PairData, seed: int, nested: bool, models: dict | None = None) -> dict[str, float]:
+    """Every candidate's (or ``models``') grouped-CV macro F1 (4 folds over gaits × 3 trials, the same folds)."""
+    reports = evaluate(data, models, protocols=("grouped",), n_repeats=3, seed=seed, n_boot=1,
+                       nested=nested)["grouped"]
     return {name: float(table.loc["macro avg", "f1"]) for name, table in reports.items()}
 
 
@@ -189,13 +191,15 @@ def test_learned_metric_beats_the_threshold_in_the_default_simulation():
 
 
 @pytest.mark.slow
-def test_default_model_beats_the_threshold_in_the_default_simulation():
-    """The default model (nested grouped-CV selection) against the distance threshold in the same folds, over the
-    bench's five 25-gait studies (seeds 0–4) of the default simulation: above it on average and in most studies
-    (one study's F1 swings by ±0.06, so a mean a hair above zero alone would say nothing). Measured with the
-    5-fold inner CV: +0.024, +0.054, +0.017, +0.025, +0.002 (3 inner folds: −0.009, +0.018, +0.018, −0.014,
-    −0.012)."""
-    runs = [grouped_macro_f1(default_study(25, seed), seed, nested=True) for seed in range(5)]
+@pytest.mark.parametrize("n_gaits", [25, 100])
+def test_default_model_beats_the_threshold_in_the_default_simulation(n_gaits: int):
+    """The default model (nested grouped-CV selection among `auto_candidates`) against the distance threshold in
+    the same folds, over the bench's five studies (seeds 0–4) of the default simulation at 25 and 100 gaits:
+    above it on average and in most studies (one study's F1 swings by ±0.06, so a mean a hair above zero alone
+    would say nothing). Measured with the 5-fold inner CV: 25 gaits +0.024, +0.054, +0.017, +0.025, +0.002
+    (3 inner folds: −0.009, +0.018, +0.018, −0.014, −0.012); 100 gaits +0.015, +0.001, +0.056, +0.028, −0.014."""
+    runs = [grouped_macro_f1(default_study(n_gaits, seed), seed, nested=True, models=auto_candidates())
+            for seed in range(5)]
     gains = np.array([run[SELECTED_NAME] - run[THRESHOLD_NAME] for run in runs])
     print("nested − threshold per study:", np.round(gains, 4))
     assert gains.mean() > 0 and (gains > 0).sum() >= 3
