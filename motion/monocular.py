@@ -31,6 +31,7 @@ from .filters import lowpass, true_runs
 from .frames import body_facing, estimate_floor, to_walker_frame
 from .motion import INFERRED, NOT_TRACKED, TRACKED, Motion
 from .names import MEDIAPIPE_POSE_LANDMARKS, MEDIAPIPE_TO_CANONICAL, landmark_weights
+from .signal import find_peaks
 from .skeleton import Skeleton
 
 MIN_CYCLES = 2              # fewer clean gait cycles than this: too few steps
@@ -459,8 +460,6 @@ def leg_crossing_swaps(world: np.ndarray, landmarks: tuple[str, ...], fps: float
     labelling that does so and agrees best with the labels as given (weighted by the separation) is kept,
     and frames that disagree with it are exchanged. Elsewhere (turns, stops, front views, whose feet never
     meet in the image) nothing changes."""
-    from scipy.signal import find_peaks
-
     n = len(world)
     flips = np.zeros(n, bool)
     fore_aft = _fore_aft_separation(world, landmarks)
@@ -471,7 +470,7 @@ def leg_crossing_swaps(world: np.ndarray, landmarks: tuple[str, ...], fps: float
     typical = np.percentile(size, 90)
     if not typical > 0:
         return flips
-    dips, _ = find_peaks(-size, distance=max(1, int(CROSSING_GAP[0] * half)), prominence=CROSSING_DEPTH * typical)
+    dips = find_peaks(-size, distance=max(1, int(CROSSING_GAP[0] * half)), prominence=CROSSING_DEPTH * typical)
     dips = dips[size[dips] <= CROSSING_DEPTH * typical]
     regular = (np.diff(dips) >= CROSSING_GAP[0] * half) & (np.diff(dips) <= CROSSING_GAP[1] * half)
     for a, b in true_runs(regular):          # gaps a..b-1 regular: crossings dips[a..b]

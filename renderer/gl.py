@@ -8,6 +8,7 @@ renderers breaks the others, so renderers are created once and kept for the life
 
 from __future__ import annotations
 
+import functools
 import os
 import sys
 import threading
@@ -61,9 +62,6 @@ def pyrender_module() -> ModuleType:
 
 SHADER_DIR = Path(__file__).parent / "shaders"
 
-_scene_class: type | None = None
-
-
 def ordered_scene(**kwargs):
     """A ``pyrender.Scene`` (same arguments) that hands its mesh and light nodes to the renderer in the order
     they were added. pyrender keeps them in sets, which iterate in the order of the nodes' ids (memory
@@ -71,40 +69,43 @@ def ordered_scene(**kwargs):
     sum, and meshes at equal camera distance or depth are drawn in a different order, so the same scene
     rendered in two processes differed in a few pixels a frame. After H.264 and the pose model that was
     enough to change a captured walk from 9 of 9 gait cycles to 3 (tests/test_capture_video.py)."""
-    global _scene_class
-    if _scene_class is None:
-        pyrender = pyrender_module()
+    return _ordered_scene_class()(**kwargs)
 
-        class OrderedScene(pyrender.Scene):
-            def __init__(self, *args, **kw):
-                self._added: dict = {}
-                self._next_index = 0
-                super().__init__(*args, **kw)
 
-            def add_node(self, node, parent_node=None):
-                if node not in self._added:
-                    self._added[node] = self._next_index
-                    self._next_index += 1
-                return super().add_node(node, parent_node)
+@functools.cache
+def _ordered_scene_class() -> type:
+    """The scene class of :func:`ordered_scene`, made once pyrender is imported (it is imported lazily)."""
+    pyrender = pyrender_module()
 
-            def remove_node(self, node):
-                super().remove_node(node)
-                for gone in [n for n in self._added if n not in self.nodes]:
-                    del self._added[gone]
+    class OrderedScene(pyrender.Scene):
+        def __init__(self, *args, **kw):
+            self._added: dict = {}
+            self._next_index = 0
+            super().__init__(*args, **kw)
 
-            def _in_order(self, nodes) -> list:
-                return sorted(nodes, key=lambda n: self._added.get(n, -1))
+        def add_node(self, node, parent_node=None):
+            if node not in self._added:
+                self._added[node] = self._next_index
+                self._next_index += 1
+            return super().add_node(node, parent_node)
 
-            @property
-            def mesh_nodes(self) -> list:
-                return self._in_order(super().mesh_nodes)
+        def remove_node(self, node):
+            super().remove_node(node)
+            for gone in [n for n in self._added if n not in self.nodes]:
+                del self._added[gone]
 
-            @property
-            def light_nodes(self) -> list:
-                return self._in_order(super().light_nodes)
+        def _in_order(self, nodes) -> list:
+            return sorted(nodes, key=lambda n: self._added.get(n, -1))
 
-        _scene_class = OrderedScene
-    return _scene_class(**kwargs)
+        @property
+        def mesh_nodes(self) -> list:
+            return self._in_order(super().mesh_nodes)
+
+        @property
+        def light_nodes(self) -> list:
+            return self._in_order(super().light_nodes)
+
+    return OrderedScene
 
 
 class SharedRenderer:
