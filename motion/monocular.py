@@ -9,8 +9,9 @@ made continuous (:func:`leg_label_flips` for jumps, :func:`leg_phase_swaps` for 
 legs' depth rebuilt for an oblique walk (:func:`oblique_angle`, :func:`sagittal_depth`), scale from the
 person's height, a zero-phase low-pass (:func:`motion.filters.lowpass`), travel rebuilt from the foot point
 on the ground (:func:`stance_travel`, the same for a fixed, panning or hand-held camera because the pose
-is measured relative to the body), the walker frame (:func:`motion.frames.to_walker_frame`), left/right
-swapped where the body faces against its travel (the model often labels the near side "left" whichever
+is measured relative to the body; for a side view from a camera that stands still, the travel across the
+view is measured on the pelvis itself, :func:`image_across`), the walker frame
+(:func:`motion.frames.to_walker_frame`), left/right swapped where the body faces against its travel (the model often labels the near side "left" whichever
 way the person walks), turns and the view.
 
 Glossary: F frames, L landmarks (33), J canonical joints; ``track`` is a
@@ -536,22 +537,41 @@ def _depth_sign(track, shift: np.ndarray, stretch: tuple[int, int], fps: float) 
     return np.where(np.sign(across) * np.sign(growth) > 0, -1.0, 1.0)
 
 
+def metres_per_pixel(track, stretch: tuple[int, int]) -> np.ndarray:
+    """(frames of the stretch,) the model's metres per image pixel at the walker (weak perspective): the
+    world landmarks' spread about the mid-hip over the image landmarks' spread, smoothed over
+    ``SCALE_SMOOTH_S`` (it changes only as the walker's distance does)."""
+    a, b = stretch
+    hips = [_landmark(track, "left_hip"), _landmark(track, "right_hip")]
+    world = track.world[a:b, :, :2]
+    image = track.image[a:b, :, :2]
+    spread_world = np.linalg.norm(world - world[:, hips].mean(axis=1, keepdims=True), axis=2).sum(axis=1)
+    spread_image = np.linalg.norm(image - image[:, hips].mean(axis=1, keepdims=True), axis=2).sum(axis=1)
+    fps = 1.0 / max(float(np.median(np.diff(track.times[a:b]))), 1e-3) if b - a > 1 else 30.0
+    return gaussian_filter1d(_fill_nan_rows((spread_world / spread_image)[:, None])[:, 0],
+                             sigma=max(1.0, SCALE_SMOOTH_S * fps), mode="nearest")
+
+
 def image_plane_world(track, stretch: tuple[int, int]) -> np.ndarray:
     """The stretch's world landmarks with x, y taken from the image (weak perspective): the 2-D landmarks
     are what the model sees best, its depth what it guesses. Image offsets from the mid-hip are scaled to
-    metres by the ratio of the world landmarks' spread to the image landmarks' spread (per frame,
-    smoothed over ``SCALE_SMOOTH_S``); z stays the model's."""
+    metres by :func:`metres_per_pixel`; z stays the model's."""
     a, b = stretch
     world = track.world[a:b].copy()
     hips = [_landmark(track, "left_hip"), _landmark(track, "right_hip")]
     image = track.image[a:b, :, :2] - track.image[a:b, hips, :2].mean(axis=1, keepdims=True)
-    spread_world = np.linalg.norm(world[:, :, :2] - world[:, hips, :2].mean(axis=1, keepdims=True), axis=2).sum(axis=1)
-    spread_image = np.linalg.norm(image, axis=2).sum(axis=1)
-    fps = 1.0 / max(float(np.median(np.diff(track.times[a:b]))), 1e-3) if b - a > 1 else 30.0
-    metres_per_pixel = gaussian_filter1d(_fill_nan_rows((spread_world / spread_image)[:, None])[:, 0],
-                                         sigma=max(1.0, SCALE_SMOOTH_S * fps), mode="nearest")
-    world[:, :, :2] = image * metres_per_pixel[:, None, None]
+    world[:, :, :2] = image * metres_per_pixel(track, stretch)[:, None, None]
     return world
+
+
+def image_across(track, stretch: tuple[int, int]) -> np.ndarray:
+    """(frames of the stretch,) the mid-hip's position across the scene in model metres, camera x: its
+    image offset from the frame's centre times :func:`metres_per_pixel` (X = x·Z/f, so the walker's
+    changing distance is allowed for). Only where the camera stands still is this the walker's travel."""
+    a, b = stretch
+    hips = [_landmark(track, "left_hip"), _landmark(track, "right_hip")]
+    offset = track.image[a:b, hips, 0].mean(axis=1) - track.size[0] / 2
+    return _fill_nan_rows(offset[:, None])[:, 0] * metres_per_pixel(track, stretch)
 
 
 def _stretch_motion(track, shift: np.ndarray, stretch: tuple[int, int], scale: float) -> Motion:
@@ -577,10 +597,28 @@ def _stretch_motion(track, shift: np.ndarray, stretch: tuple[int, int], scale: f
                                                "filters": smoothed.meta["filters"]})
     floor = estimate_floor(hip_centred)
     travel = stance_travel(hip_centred, floor.normal, image_speed)
+    side_on = np.degrees(np.median(angle)) <= 90.0 - VIEW_SIDE_DEG
+    if side_on and _camera_motion(track, shift, stretch) <= CAMERA_MOTION_SHARE:
+        travel[:, 0] = _still_camera_across(_resample(times, image_across(track, stretch) * scale, grid), fps)
     camera = hip_centred.copy(positions=positions + travel[:, None, :])
     walker = to_walker_frame(camera, floor)
     walker.meta["camera_axis"] = _camera_axis(camera, walker).tolist()
     return walker
+
+
+def _still_camera_across(across: np.ndarray, fps: float) -> np.ndarray:
+    """(F,) the travel across the view seen by a camera that stands still: the mid-hip's metric position
+    across the scene (:func:`image_across`), low-passed like the joints and starting at 0. It measures the
+    pelvis itself, where :func:`stance_travel` infers it from the feet (whose landmarks glide and flick at
+    push-off: their within-stride speed was off by 0.35-0.44 m/s RMS on rendered side views, this by
+    0.08-0.11). Side views only: obliquely, the across-view part of the travel measured this way does not
+    match the depth part the feet give (stride 7.7-10.8 % off → 1.5-15.8 %); and a moving camera's
+    background shift is too coarse for it. Elsewhere the feet's travel stays."""
+    one = Skeleton(["pelvis"], np.array([-1]), np.zeros((1, 3)))
+    path = np.zeros((len(across), 1, 3))
+    path[:, 0, 0] = across
+    smooth = lowpass(Motion(one, fps, positions=path), LANDMARK_CUTOFF_HZ).positions[:, 0, 0]
+    return smooth - smooth[0]
 
 
 def _camera_axis(camera: Motion, walker: Motion) -> np.ndarray:

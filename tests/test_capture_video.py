@@ -27,6 +27,7 @@ from motion.monocular import (
     _fore_aft_separation,
     _skeleton,
     find_turns,
+    image_across,
     label_legs,
     leg_crossing_swaps,
     leg_label_flips,
@@ -173,6 +174,33 @@ def test_an_oblique_walks_angle_comes_from_the_shoulders_and_gives_the_legs_dept
     side_on = world.copy()
     side_on[:, [names.index("left_shoulder"), names.index("right_shoulder")], 0] = 0.0
     assert np.degrees(oblique_angle(side_on, model, names, fps)).max() < 1.0
+
+
+def test_a_still_cameras_image_gives_the_pelvis_travel_across_the_view():
+    """The mid-hip's metric position across the scene comes from its image offset from the frame's centre at
+    each frame's scale, so a walker who also comes nearer (growing in the image) is not sped up."""
+    from types import SimpleNamespace
+
+    fps, names = 30.0, MEDIAPIPE_POSE_LANDMARKS
+    t = np.arange(int(4 * fps)) / fps
+    across = 1.3 * t - 2.6                           # metres, the walk across the view at 1.3 m/s
+    per_pixel = 0.008 - 0.0008 * t                   # metres per pixel: the walker comes nearer
+    pose = _walker_positions()[0]                    # any fixed body, metres, y up
+    world = np.zeros((len(t), len(names), 3))
+    for landmark, name in enumerate(names):
+        canonical = {"left_foot_index": "left_toe", "right_foot_index": "right_toe"}.get(name, name)
+        if canonical in _NAMES:
+            world[:, landmark] = pose[_NAMES.index(canonical)] * [1, -1, 1]   # the model's y points down
+    world -= world[:, [names.index("left_hip"), names.index("right_hip")]].mean(axis=1, keepdims=True)
+    image = np.ones((len(t), len(names), 3))
+    image[..., 0] = 640 + (across[:, None] + world[..., 0]) / per_pixel[:, None]
+    image[..., 1] = 360 + world[..., 1] / per_pixel[:, None]
+    track = SimpleNamespace(world=world, image=image, times=t, size=(1280, 720), landmarks=names)
+    found = image_across(track, (0, len(t)))
+    middle = slice(int(fps), -int(fps))              # the scale's smoothing holds its ends
+    assert np.abs(found[middle] - across[middle]).max() < 0.02
+    naive = (image[:, names.index("left_hip"), 0] - 640) * per_pixel.mean()
+    assert np.abs(naive[middle] - across[middle]).max() > 0.2   # one scale for the clip would not do
 
 
 def test_one_frame_spikes_are_removed_and_a_smooth_path_kept():
