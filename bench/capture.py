@@ -37,7 +37,9 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 os.environ.setdefault("PYOPENGL_PLATFORM", "egl")
 
-from analysis.descriptor import describe  # noqa: E402
+from scipy.stats import circstd  # noqa: E402
+
+from analysis.descriptor import PHASE_COLUMNS, describe  # noqa: E402
 from motion import Motion  # noqa: E402
 from motion.cycles import find_cycles  # noqa: E402
 from motion.errors import GaitwebError  # noqa: E402
@@ -132,6 +134,18 @@ def run_case(case: Case, work: Path) -> dict:
     }
 
 
+def gallery_distances(gallery: np.ndarray, probe: np.ndarray) -> np.ndarray:
+    """(walks,) distances of a probe descriptor to the gallery's, each feature z-scored over the gallery and
+    the phases compared on the circle (wrapped difference over their circular spread), as the project's
+    own descriptor distance does (``analysis.evaluation.feature_distances``): a phase near ±π is one
+    angle, not two ends of a line."""
+    difference = gallery - probe
+    spread = gallery.std(axis=0)
+    difference[:, PHASE_COLUMNS] = np.angle(np.exp(1j * difference[:, PHASE_COLUMNS]))
+    spread[PHASE_COLUMNS] = circstd(gallery[:, PHASE_COLUMNS], high=np.pi, low=-np.pi, axis=0)
+    return np.linalg.norm(difference / np.where(spread > 0, spread, 1.0), axis=1)
+
+
 def reidentification(rows: list[dict]) -> dict[str, float]:
     """Rank-1 re-identification of each capture's source walk among all walks (gallery: the truths)."""
     gallery: dict[str, np.ndarray] = {}
@@ -140,7 +154,6 @@ def reidentification(rows: list[dict]) -> dict[str, float]:
             gallery.setdefault(row["walk"], row["truth_descriptor"])
     names = sorted(gallery)
     matrix = np.array([gallery[n] for n in names])
-    mean, std = matrix.mean(axis=0), matrix.std(axis=0) + 1e-9
     result = {}
     for label, view in (("side", "side"), ("oblique", "three-quarter")):
         probes = [r for r in rows if r["view"] == view]
@@ -148,7 +161,7 @@ def reidentification(rows: list[dict]) -> dict[str, float]:
         for row in probes:
             if row["descriptor"] is None:
                 continue
-            distance = np.linalg.norm((matrix - mean) / std - (row["descriptor"] - mean) / std, axis=1)
+            distance = gallery_distances(matrix, row["descriptor"])
             hits += names[int(np.argmin(distance))] == row["walk"]
         result[label] = hits / len(probes) if probes else float("nan")
     result["chance"] = 1 / len(names)
