@@ -66,6 +66,7 @@ MIN_REGULAR_CROSSINGS = 4    # crossings in a row, regularly spaced, from which 
 SCALE_SMOOTH_S = 0.5         # σ of the smoothing of the image → metres scale
 MAX_FOOT_SPEED = 3.0         # m/s relative to the pelvis; faster is a label glitch (clipped)
 STANCE_SMOOTH_S = 0.04       # σ of the smoothing of the feet's velocities relative to the pelvis
+GROUND_SMOOTH_S = 0.1        # σ of the averaging of the ground speed the stance feet give (a linear filter: keeps the travel)
 VIEWS = ("auto", "side", "oblique", "front")
 # Without --height the metric scale is the pose model's own: a prior, not a measurement (bench/capture.py:
 # 1.57–1.63 m for avatars 1.55–1.88 m tall). A video fixes a scene only up to scale; the one metric it holds
@@ -266,6 +267,10 @@ def stance_travel(hip_centred: Motion, up: np.ndarray, image_speed: np.ndarray |
     relative to it. The point on the ground is the foot point (ankle or toe of either foot) moving backwards
     fastest: in stance the contact point (heel, then ball) glides back at walking speed while the rest of
     the foot rolls forwards over it, in swing the foot passes forward at two to three times that speed.
+    The ground speed so found is averaged over ``GROUND_SMOOTH_S``: the model's feet glide in double support
+    and flick backwards at push-off for a few frames, errors of little net travel that a linear average
+    spreads out while keeping the distance walked (on the rendered panning side views the pelvis speed
+    came 0.21-0.25 m/s RMS off the walk's instead of 0.28-0.46).
     Forwards is the body's facing, pointed the way the feet swing fast (the skew of their velocity); velocities
     are taken on the floor plane (normal ``up``); one-frame label glitches are removed by a median filter.
 
@@ -294,6 +299,7 @@ def stance_travel(hip_centred: Motion, up: np.ndarray, image_speed: np.ndarray |
     stance = np.argmin(along, axis=1)
     ground = median_filter(-velocity[np.arange(len(velocity)), stance], size=(max(1, int(0.15 * fps)) | 1, 1),
                            mode="nearest")
+    ground = gaussian_filter1d(ground, sigma=max(1.0, GROUND_SMOOTH_S * fps), axis=0, mode="nearest")
     travel = np.cumsum(ground, axis=0) / fps
     return travel - travel[0]
 

@@ -72,6 +72,34 @@ def test_stance_foot_rebuilds_the_travel_of_a_hip_centred_walker():
     assert travel[-1, 2] > 0  # forwards, the way the walker faces
 
 
+def test_feet_that_lag_and_catch_up_leave_the_travel_and_steady_its_speed(monkeypatch):
+    """The model's feet glide forwards in double support and catch up after (no net travel): the ground
+    speed's averaging keeps the distance walked and brings the pelvis speed nearer the walk's."""
+    import motion.monocular as monocular
+
+    positions = _walker_positions()
+    step = np.gradient(positions[:, 0, 2])                  # the pelvis's travel per frame (walk along +z)
+    hip_centred = positions - positions[:, :1]
+    feet = [_NAMES.index(f"{s}_{p}") for s in ("left", "right") for p in ("ankle", "toe")]
+    for start in range(8, len(positions) - 12, 16):         # every double support, about
+        lag = np.cumsum(step[start:start + 6])
+        glide = 0.6 * np.concatenate([lag, np.linspace(lag[-1], 0.0, 4)])
+        hip_centred[start:start + 10, feet, 2] += glide[:, None]
+    true_speed = np.linalg.norm(np.gradient(positions[:, 0, [0, 2]], axis=0), axis=1) * 30.0
+    travelled = np.linalg.norm((positions[-1, 0] - positions[0, 0])[[0, 2]])
+
+    def rebuilt() -> tuple[float, float]:
+        travel = stance_travel(Motion(_skeleton(hip_centred), 30.0, positions=hip_centred), np.array([0.0, 1.0, 0.0]))
+        speed = np.linalg.norm(np.gradient(travel[:, [0, 2]], axis=0), axis=1) * 30.0
+        return float(np.linalg.norm(travel[-1, [0, 2]])), float(np.sqrt(np.mean((speed - true_speed)[15:-15] ** 2)))
+
+    distance, speed_error = rebuilt()
+    assert distance == pytest.approx(travelled, rel=0.05)
+    assert speed_error < 0.25                               # 0.23 m/s RMS
+    monkeypatch.setattr(monocular, "GROUND_SMOOTH_S", 0.0)  # no averaging beyond one frame
+    assert rebuilt()[1] > 0.3                               # 0.37 m/s RMS
+
+
 _LEG = ("hip", "knee", "ankle", "heel", "foot_index")
 
 
