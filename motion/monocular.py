@@ -11,8 +11,8 @@ person's height, a zero-phase low-pass (:func:`motion.filters.lowpass`), travel 
 on the ground (:func:`stance_travel`, the same for a fixed, panning or hand-held camera because the pose
 is measured relative to the body; for a side view from a camera that stands still, the travel across the
 view is measured on the pelvis itself, :func:`image_across`), the walker frame
-(:func:`motion.frames.to_walker_frame`), left/right swapped where the body faces against its travel (the model often labels the near side "left" whichever
-way the person walks), turns and the view.
+(:func:`motion.frames.to_walker_frame`), left/right swapped where the body faces against its travel (the
+model often labels the near side "left" whichever way the person walks), turns and the view.
 
 Glossary: F frames, L landmarks (33), J canonical joints; ``track`` is a
 :class:`motion.formats.video.PoseTrack`.
@@ -616,8 +616,8 @@ def _still_camera_across(across: np.ndarray, fps: float) -> np.ndarray:
     """(F,) the travel across the view seen by a camera that stands still: the mid-hip's metric position
     across the scene (:func:`image_across`), low-passed like the joints and starting at 0. It measures the
     pelvis itself, where :func:`stance_travel` infers it from the feet (whose landmarks glide and flick at
-    push-off: their within-stride speed was off by 0.35-0.44 m/s RMS on rendered side views, this by
-    0.08-0.11). Side views only: obliquely, the across-view part of the travel measured this way does not
+    push-off: their within-stride speed was off by 0.35-0.44 m/s RMS on the rendered side views from a still
+    camera, this by 0.08-0.11). Side views only: obliquely, the across-view part of the travel measured this way does not
     match the depth part the feet give (stride 7.7-10.8 % off → 1.5-15.8 %); and a moving camera's
     background shift is too coarse for it. Elsewhere the feet's travel stays."""
     one = Skeleton(["pelvis"], np.array([-1]), np.zeros((1, 3)))
