@@ -9,9 +9,10 @@ made continuous (:func:`leg_label_flips` for jumps, :func:`leg_phase_swaps` for 
 legs' depth rebuilt for an oblique walk (:func:`oblique_angle`, :func:`sagittal_depth`), scale from the
 person's height, a zero-phase low-pass (:func:`motion.filters.lowpass`), travel rebuilt from the foot point
 on the ground (:func:`stance_travel`, the same for a fixed, panning or hand-held camera because the pose
-is measured relative to the body), the walker frame (:func:`motion.frames.to_walker_frame`), left/right
-swapped where the body faces against its travel (the model often labels the near side "left" whichever
-way the person walks), turns and the view.
+is measured relative to the body; for a side view from a camera that stands still, the travel across the
+view is measured on the pelvis itself, :func:`image_across`), the walker frame
+(:func:`motion.frames.to_walker_frame`), left/right swapped where the body faces against its travel (the
+model often labels the near side "left" whichever way the person walks), turns and the view.
 
 Glossary: F frames, L landmarks (33), J canonical joints; ``track`` is a
 :class:`motion.formats.video.PoseTrack`.
@@ -65,6 +66,7 @@ MIN_REGULAR_CROSSINGS = 4    # crossings in a row, regularly spaced, from which 
 SCALE_SMOOTH_S = 0.5         # σ of the smoothing of the image → metres scale
 MAX_FOOT_SPEED = 3.0         # m/s relative to the pelvis; faster is a label glitch (clipped)
 STANCE_SMOOTH_S = 0.04       # σ of the smoothing of the feet's velocities relative to the pelvis
+GROUND_SMOOTH_S = 0.1        # σ of the averaging of the ground speed the stance feet give (a linear filter: keeps the travel)
 VIEWS = ("auto", "side", "oblique", "front")
 # Without --height the metric scale is the pose model's own: a prior, not a measurement (bench/capture.py:
 # 1.57–1.63 m for avatars 1.55–1.88 m tall). A video fixes a scene only up to scale; the one metric it holds
@@ -265,6 +267,10 @@ def stance_travel(hip_centred: Motion, up: np.ndarray, image_speed: np.ndarray |
     relative to it. The point on the ground is the foot point (ankle or toe of either foot) moving backwards
     fastest: in stance the contact point (heel, then ball) glides back at walking speed while the rest of
     the foot rolls forwards over it, in swing the foot passes forward at two to three times that speed.
+    The ground speed so found is averaged over ``GROUND_SMOOTH_S``: the model's feet glide in double support
+    and flick backwards at push-off for a few frames, errors of little net travel that a linear average
+    spreads out while keeping the distance walked (on the rendered panning side views the pelvis speed
+    came 0.21-0.25 m/s RMS off the walk's instead of 0.28-0.46).
     Forwards is the body's facing, pointed the way the feet swing fast (the skew of their velocity); velocities
     are taken on the floor plane (normal ``up``); one-frame label glitches are removed by a median filter.
 
@@ -293,6 +299,7 @@ def stance_travel(hip_centred: Motion, up: np.ndarray, image_speed: np.ndarray |
     stance = np.argmin(along, axis=1)
     ground = median_filter(-velocity[np.arange(len(velocity)), stance], size=(max(1, int(0.15 * fps)) | 1, 1),
                            mode="nearest")
+    ground = gaussian_filter1d(ground, sigma=max(1.0, GROUND_SMOOTH_S * fps), axis=0, mode="nearest")
     travel = np.cumsum(ground, axis=0) / fps
     return travel - travel[0]
 
@@ -536,22 +543,41 @@ def _depth_sign(track, shift: np.ndarray, stretch: tuple[int, int], fps: float) 
     return np.where(np.sign(across) * np.sign(growth) > 0, -1.0, 1.0)
 
 
+def metres_per_pixel(track, stretch: tuple[int, int]) -> np.ndarray:
+    """(frames of the stretch,) the model's metres per image pixel at the walker (weak perspective): the
+    world landmarks' spread about the mid-hip over the image landmarks' spread, smoothed over
+    ``SCALE_SMOOTH_S`` (it changes only as the walker's distance does)."""
+    a, b = stretch
+    hips = [_landmark(track, "left_hip"), _landmark(track, "right_hip")]
+    world = track.world[a:b, :, :2]
+    image = track.image[a:b, :, :2]
+    spread_world = np.linalg.norm(world - world[:, hips].mean(axis=1, keepdims=True), axis=2).sum(axis=1)
+    spread_image = np.linalg.norm(image - image[:, hips].mean(axis=1, keepdims=True), axis=2).sum(axis=1)
+    fps = 1.0 / max(float(np.median(np.diff(track.times[a:b]))), 1e-3) if b - a > 1 else 30.0
+    return gaussian_filter1d(_fill_nan_rows((spread_world / spread_image)[:, None])[:, 0],
+                             sigma=max(1.0, SCALE_SMOOTH_S * fps), mode="nearest")
+
+
 def image_plane_world(track, stretch: tuple[int, int]) -> np.ndarray:
     """The stretch's world landmarks with x, y taken from the image (weak perspective): the 2-D landmarks
     are what the model sees best, its depth what it guesses. Image offsets from the mid-hip are scaled to
-    metres by the ratio of the world landmarks' spread to the image landmarks' spread (per frame,
-    smoothed over ``SCALE_SMOOTH_S``); z stays the model's."""
+    metres by :func:`metres_per_pixel`; z stays the model's."""
     a, b = stretch
     world = track.world[a:b].copy()
     hips = [_landmark(track, "left_hip"), _landmark(track, "right_hip")]
     image = track.image[a:b, :, :2] - track.image[a:b, hips, :2].mean(axis=1, keepdims=True)
-    spread_world = np.linalg.norm(world[:, :, :2] - world[:, hips, :2].mean(axis=1, keepdims=True), axis=2).sum(axis=1)
-    spread_image = np.linalg.norm(image, axis=2).sum(axis=1)
-    fps = 1.0 / max(float(np.median(np.diff(track.times[a:b]))), 1e-3) if b - a > 1 else 30.0
-    metres_per_pixel = gaussian_filter1d(_fill_nan_rows((spread_world / spread_image)[:, None])[:, 0],
-                                         sigma=max(1.0, SCALE_SMOOTH_S * fps), mode="nearest")
-    world[:, :, :2] = image * metres_per_pixel[:, None, None]
+    world[:, :, :2] = image * metres_per_pixel(track, stretch)[:, None, None]
     return world
+
+
+def image_across(track, stretch: tuple[int, int]) -> np.ndarray:
+    """(frames of the stretch,) the mid-hip's position across the scene in model metres, camera x: its
+    image offset from the frame's centre times :func:`metres_per_pixel` (X = x·Z/f, so the walker's
+    changing distance is allowed for). Only where the camera stands still is this the walker's travel."""
+    a, b = stretch
+    hips = [_landmark(track, "left_hip"), _landmark(track, "right_hip")]
+    offset = track.image[a:b, hips, 0].mean(axis=1) - track.size[0] / 2
+    return _fill_nan_rows(offset[:, None])[:, 0] * metres_per_pixel(track, stretch)
 
 
 def _stretch_motion(track, shift: np.ndarray, stretch: tuple[int, int], scale: float) -> Motion:
@@ -577,10 +603,28 @@ def _stretch_motion(track, shift: np.ndarray, stretch: tuple[int, int], scale: f
                                                "filters": smoothed.meta["filters"]})
     floor = estimate_floor(hip_centred)
     travel = stance_travel(hip_centred, floor.normal, image_speed)
+    side_on = np.degrees(np.median(angle)) <= 90.0 - VIEW_SIDE_DEG
+    if side_on and _camera_motion(track, shift, stretch) <= CAMERA_MOTION_SHARE:
+        travel[:, 0] = _still_camera_across(_resample(times, image_across(track, stretch) * scale, grid), fps)
     camera = hip_centred.copy(positions=positions + travel[:, None, :])
     walker = to_walker_frame(camera, floor)
     walker.meta["camera_axis"] = _camera_axis(camera, walker).tolist()
     return walker
+
+
+def _still_camera_across(across: np.ndarray, fps: float) -> np.ndarray:
+    """(F,) the travel across the view seen by a camera that stands still: the mid-hip's metric position
+    across the scene (:func:`image_across`), low-passed like the joints and starting at 0. It measures the
+    pelvis itself, where :func:`stance_travel` infers it from the feet (whose landmarks glide and flick at
+    push-off: their within-stride speed was off by 0.35-0.44 m/s RMS on the rendered side views from a still
+    camera, this by 0.08-0.11). Side views only: obliquely, the across-view part of the travel measured this way does not
+    match the depth part the feet give (stride 7.7-10.8 % off → 1.5-15.8 %); and a moving camera's
+    background shift is too coarse for it. Elsewhere the feet's travel stays."""
+    one = Skeleton(["pelvis"], np.array([-1]), np.zeros((1, 3)))
+    path = np.zeros((len(across), 1, 3))
+    path[:, 0, 0] = across
+    smooth = lowpass(Motion(one, fps, positions=path), LANDMARK_CUTOFF_HZ).positions[:, 0, 0]
+    return smooth - smooth[0]
 
 
 def _camera_axis(camera: Motion, walker: Motion) -> np.ndarray:

@@ -27,6 +27,7 @@ from motion.monocular import (
     _fore_aft_separation,
     _skeleton,
     find_turns,
+    image_across,
     label_legs,
     leg_crossing_swaps,
     leg_label_flips,
@@ -69,6 +70,34 @@ def test_stance_foot_rebuilds_the_travel_of_a_hip_centred_walker():
     travel = stance_travel(motion, np.array([0.0, 1.0, 0.0]))
     assert np.linalg.norm(travel[-1, [0, 2]]) == pytest.approx(travelled, rel=0.05)
     assert travel[-1, 2] > 0  # forwards, the way the walker faces
+
+
+def test_feet_that_lag_and_catch_up_leave_the_travel_and_steady_its_speed(monkeypatch):
+    """The model's feet glide forwards in double support and catch up after (no net travel): the ground
+    speed's averaging keeps the distance walked and brings the pelvis speed nearer the walk's."""
+    import motion.monocular as monocular
+
+    positions = _walker_positions()
+    step = np.gradient(positions[:, 0, 2])                  # the pelvis's travel per frame (walk along +z)
+    hip_centred = positions - positions[:, :1]
+    feet = [_NAMES.index(f"{s}_{p}") for s in ("left", "right") for p in ("ankle", "toe")]
+    for start in range(8, len(positions) - 12, 16):         # every double support, about
+        lag = np.cumsum(step[start:start + 6])
+        glide = 0.6 * np.concatenate([lag, np.linspace(lag[-1], 0.0, 4)])
+        hip_centred[start:start + 10, feet, 2] += glide[:, None]
+    true_speed = np.linalg.norm(np.gradient(positions[:, 0, [0, 2]], axis=0), axis=1) * 30.0
+    travelled = np.linalg.norm((positions[-1, 0] - positions[0, 0])[[0, 2]])
+
+    def rebuilt() -> tuple[float, float]:
+        travel = stance_travel(Motion(_skeleton(hip_centred), 30.0, positions=hip_centred), np.array([0.0, 1.0, 0.0]))
+        speed = np.linalg.norm(np.gradient(travel[:, [0, 2]], axis=0), axis=1) * 30.0
+        return float(np.linalg.norm(travel[-1, [0, 2]])), float(np.sqrt(np.mean((speed - true_speed)[15:-15] ** 2)))
+
+    distance, speed_error = rebuilt()
+    assert distance == pytest.approx(travelled, rel=0.05)
+    assert speed_error < 0.25                               # 0.23 m/s RMS
+    monkeypatch.setattr(monocular, "GROUND_SMOOTH_S", 0.0)  # no averaging beyond one frame
+    assert rebuilt()[1] > 0.3                               # 0.37 m/s RMS
 
 
 _LEG = ("hip", "knee", "ankle", "heel", "foot_index")
@@ -173,6 +202,33 @@ def test_an_oblique_walks_angle_comes_from_the_shoulders_and_gives_the_legs_dept
     side_on = world.copy()
     side_on[:, [names.index("left_shoulder"), names.index("right_shoulder")], 0] = 0.0
     assert np.degrees(oblique_angle(side_on, model, names, fps)).max() < 1.0
+
+
+def test_a_still_cameras_image_gives_the_pelvis_travel_across_the_view():
+    """The mid-hip's metric position across the scene comes from its image offset from the frame's centre at
+    each frame's scale, so a walker who also comes nearer (growing in the image) is not sped up."""
+    from types import SimpleNamespace
+
+    fps, names = 30.0, MEDIAPIPE_POSE_LANDMARKS
+    t = np.arange(int(4 * fps)) / fps
+    across = 1.3 * t - 2.6                           # metres, the walk across the view at 1.3 m/s
+    per_pixel = 0.008 - 0.0008 * t                   # metres per pixel: the walker comes nearer
+    pose = _walker_positions()[0]                    # any fixed body, metres, y up
+    world = np.zeros((len(t), len(names), 3))
+    for landmark, name in enumerate(names):
+        canonical = {"left_foot_index": "left_toe", "right_foot_index": "right_toe"}.get(name, name)
+        if canonical in _NAMES:
+            world[:, landmark] = pose[_NAMES.index(canonical)] * [1, -1, 1]   # the model's y points down
+    world -= world[:, [names.index("left_hip"), names.index("right_hip")]].mean(axis=1, keepdims=True)
+    image = np.ones((len(t), len(names), 3))
+    image[..., 0] = 640 + (across[:, None] + world[..., 0]) / per_pixel[:, None]
+    image[..., 1] = 360 + world[..., 1] / per_pixel[:, None]
+    track = SimpleNamespace(world=world, image=image, times=t, size=(1280, 720), landmarks=names)
+    found = image_across(track, (0, len(t)))
+    middle = slice(int(fps), -int(fps))              # the scale's smoothing holds its ends
+    assert np.abs(found[middle] - across[middle]).max() < 0.02
+    naive = (image[:, names.index("left_hip"), 0] - 640) * per_pixel.mean()
+    assert np.abs(naive[middle] - across[middle]).max() > 0.2   # one scale for the clip would not do
 
 
 def test_one_frame_spikes_are_removed_and_a_smooth_path_kept():
