@@ -6,8 +6,11 @@ no left toe-off), and its per-quarter figures are rolled by half a cycle. Each f
 over cycles (phases: the circular mean plus the median of the deviations from it), which a glitched cycle
 does not move. A figure counts as *reliable* only when the cycles agree about it: amplitudes and offsets
 whose spread (median absolute deviation) is small beside the database's spread, phases whose cycles
-agree (mean resultant length ≥ ``MIN_PHASE_AGREEMENT``), and at least ``MIN_CYCLES`` cycles. The edit
-matches only reliable figures; the report lists which and why.
+agree (mean resultant length ≥ ``MIN_PHASE_AGREEMENT``), and at least ``MIN_CYCLES`` cycles. Nor is a
+figure measured from joints a sensor mostly guessed (tracking state inferred, as a side-viewed Kinect
+reports the far hip and elbow) where a guess ``GUESSED_JOINT_ERROR_M`` off moves it by more than the
+database's spread: cycles that agree on a guess still carry the guess's error. The edit matches only
+reliable figures, the weight fit fits only them; the report lists which and why.
 """
 
 from __future__ import annotations
@@ -28,6 +31,7 @@ from analysis.descriptor import (
 )
 from analysis.robust import leg_length
 from motion import Motion
+from motion.motion import TRACKED
 
 from .figures import FIGURE_NAMES, FIGURE_PHASES, motion_figures
 
@@ -36,6 +40,12 @@ NOISE_FLOOR = 1.0
 MIN_PHASE_AGREEMENT = 0.6
 MAX_SPREAD_SHARE = 1.0
 """A figure whose within-query spread exceeds this share of the database's spread is not matched."""
+MIN_TRACKED_SHARE = 0.5
+GUESSED_JOINT_ERROR_M = 0.05
+"""A figure whose joints the sensor tracked (rather than inferred or gap-filled) in less than
+``MIN_TRACKED_SHARE`` of the cycles' frames is not matched where a joint guessed this far off (a Kinect's
+inferred joints are centimetres off) would move it by more than the database's spread of it: the far
+thigh of a side view (amplitude, offset, phase), not the forearms, whose spread is several times larger."""
 
 ALL_NAMES = (*DESCRIPTOR_NAMES, *FIGURE_NAMES)
 ALL_PHASES = np.concatenate([PHASE_COLUMNS, len(DESCRIPTOR_NAMES) + FIGURE_PHASES])
@@ -101,6 +111,72 @@ def per_cycle_figures(motion: Motion, cycles: Sequence[CycleLike], leg_m: float)
     return np.vstack(rows)
 
 
+def figure_joints(name: str) -> tuple[str, ...]:
+    """The canonical joints whose positions a figure (of ``ALL_NAMES``) is measured from."""
+    for side in ("left", "right"):
+        if name.startswith(f"{side}_hip_"):
+            return f"{side}_hip", f"{side}_knee"
+        if name.startswith(f"{side}_knee_"):
+            return f"{side}_hip", f"{side}_knee", f"{side}_ankle"
+        if name.startswith(f"{side}_forearm_"):
+            return f"{side}_elbow", f"{side}_wrist", f"{side}_hand"
+    if name.startswith("hand_distance"):
+        return "left_wrist", "left_hand", "right_wrist", "right_hand"
+    if name == "step_width_per_leg":
+        return "left_ankle", "right_ankle"
+    if name == "trunk_lean":
+        return "pelvis", "neck"
+    return ("pelvis",)
+
+
+def tracked_shares(segments: Sequence[tuple[Motion, Sequence[CycleLike]]]) -> np.ndarray:
+    """Per figure (32) the share of the cycles' frames in which the sensor tracked every joint the figure is
+    measured from (1 for a capture without tracking states, e.g. mocap)."""
+    tracked, frames = np.zeros(len(ALL_NAMES)), 0
+    for motion, found in segments:
+        span = np.unique(np.concatenate([np.arange(int(c.start_frame), int(np.ceil(c.end_frame)) + 1)
+                                         for c in found]).clip(0, motion.n_frames - 1)) if found else np.arange(0)
+        frames += len(span)
+        if motion.tracking is None:
+            tracked += len(span)
+            continue
+        ok = motion.tracking[span] == TRACKED
+        for k, name in enumerate(ALL_NAMES):
+            joints = [motion.skeleton.canonical[j] for j in figure_joints(name) if j in motion.skeleton.canonical]
+            tracked[k] += ok[:, joints].all(axis=1).sum() if joints else len(span)
+    return tracked / max(frames, 1)
+
+
+def guess_errors(motion: Motion, figures: np.ndarray, leg_m: float) -> np.ndarray:
+    """Per figure (32) how far a joint guessed ``GUESSED_JOINT_ERROR_M`` off can move it: the angle that
+    turns its segment (thigh for hips and knees, forearm, pelvis → neck; over the amplitude for a phase),
+    over the leg for the step width; 0 for the figures no such turn moves (hand distances, root speeds)."""
+    sk, pos = motion.skeleton, motion.world_positions()
+    wrist = "wrist" if sk.has("left_wrist", "right_wrist") else "hand"
+
+    def length(a: str, b: str) -> float:
+        if a not in sk.canonical or b not in sk.canonical:
+            return float("nan")
+        return float(np.nanmedian(np.linalg.norm(pos[:, sk.canonical[a]] - pos[:, sk.canonical[b]], axis=1)))
+
+    out = np.zeros(len(ALL_NAMES))
+    for k, name in enumerate(ALL_NAMES):
+        side = name.split("_")[0]
+        if "_hip_" in name or "_knee_" in name:
+            segment = length(f"{side}_hip", f"{side}_knee")
+        elif "_forearm_" in name:
+            segment = length(f"{side}_elbow", f"{side}_{wrist}")
+        elif name == "step_width_per_leg":
+            segment = leg_m
+        elif name == "trunk_lean":
+            segment = length("pelvis", "neck")
+        else:
+            continue
+        angle = GUESSED_JOINT_ERROR_M / segment if np.isfinite(segment) and segment > 0 else 0.0
+        out[k] = angle / max(abs(figures[k - 1]), 1e-3) if k in ALL_PHASES else angle
+    return out
+
+
 def robust_median(per_cycle: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """(median, spread) over cycles of per-cycle figures (n, 32): MAD for linear figures; for phases the
     circular mean plus the median deviation from it, and 1 − the mean resultant length as the spread."""
@@ -137,12 +213,19 @@ def estimate_targets(segments: Sequence[tuple[Motion, Sequence[CycleLike]]],
     figures, spread = robust_median(np.vstack(per_cycle))
     n_cycles = {side: sum(c.foot == side for c in cycles) for side in ("left", "right")}
     unreliable: dict[str, str] = {}
+    shares = tracked_shares(segments)
+    guessed = (guess_errors(segments[int(np.argmax(weights))][0], figures, float(np.average(legs, weights=weights)))
+               if (shares < MIN_TRACKED_SHARE).any() else np.zeros(len(ALL_NAMES)))
     if len(cycles) < MIN_CYCLES:
         unreliable.update({name: f"only {len(cycles)} cycle" for name in (*ALL_NAMES, "duration", "stride")})
     else:
         for k, name in enumerate(ALL_NAMES):
             if not np.isfinite(figures[k]):
                 unreliable[name] = "not measurable on this skeleton"
+            elif shares[k] < MIN_TRACKED_SHARE and guessed[k] > database_scale[k]:
+                unreliable[name] = (f"the sensor tracked its joints in only {shares[k]:.0%} of the frames and a "
+                                    f"guessed joint can move it {guessed[k]:.3f} > database spread "
+                                    f"{database_scale[k]:.3f}")
             elif k in ALL_PHASES:
                 if 1.0 - spread[k] < MIN_PHASE_AGREEMENT:
                     unreliable[name] = f"cycles disagree (resultant length {1 - spread[k]:.2f})"

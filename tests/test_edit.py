@@ -117,3 +117,23 @@ def test_a_knee_keeps_its_timing_against_its_hip(setting):
     before, after = cycle_fits(cycle), cycle_fits(edited)
     lag = wrap_angle((after["left_knee"][1] - before["left_knee"][1]) - (after["left_hip"][1] - before["left_hip"][1]))
     assert abs(lag) <= MAX_KNEE_LAG_CHANGE + 0.05
+
+
+def test_figures_of_joints_the_sensor_mostly_guessed_are_not_matched(setting):
+    """A sensor's inferred joints (a Kinect guessing the far hip in a side view) are off by centimetres: a
+    thigh figure measured from a hip guessed in most frames is not matched, one tracked throughout is, and a
+    capture without tracking states (mocap) is unaffected."""
+    from motion.motion import INFERRED, TRACKED
+
+    database, tables, targets = setting
+    query = generate_walker(with_changes(WalkerParams.random(71), height_m=1.62), duration_s=6.0)
+    tracking = np.full((query.n_frames, len(query.skeleton.names)), TRACKED, dtype=np.int8)
+    tracking[: int(0.8 * query.n_frames), query.skeleton.canonical["right_hip"]] = INFERRED
+    guessed = estimate_targets(read_query(query.copy(tracking=tracking)).segments, tables.figure_scale)
+    assert {"right_hip_amplitude", "right_hip_offset"} <= set(guessed.unreliable)
+    assert "tracked its joints in only" in guessed.unreliable["right_hip_offset"]
+    assert not any(name.startswith("left_") for name in guessed.unreliable)
+    seen = estimate_targets(read_query(query.copy(tracking=np.full_like(tracking, TRACKED))).segments,
+                            tables.figure_scale)
+    assert seen.unreliable == targets.unreliable == {}
+    assert np.allclose(seen.confidence, targets.confidence)
