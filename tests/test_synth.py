@@ -363,11 +363,11 @@ def test_gaitweb_output_is_nearer_the_persons_other_walk(shared_data, shared_wal
     assert d["gaitweb"] < d["paper"] and d["gaitweb"] < d["nearest"] and d["gaitweb"] < d["median"], d
 
 
-@pytest.mark.xfail(strict=True, reason=("known regression after the day's merges: with the skeleton-correlated "
-                                        "Kinect noise the read-back S07 capture's output is 2.68 from the other walk, "
-                                        "the paper's 2.10, the nearest walk 1.39 (kread branch); open in issue 11"))
 def test_gaitweb_output_from_a_kinect_file_read_back(shared_data, shared_walks, tmp_path):
-    """CMU S07 seen through the Kinect noise model from the side, written as the sensor's CSV and read back."""
+    """CMU S07 seen through the Kinect noise model from the side, written as the sensor's CSV and read back.
+    The far (right) hip is hidden behind the torso and only inferred in most frames: its thigh and knee
+    figures are not matched (``synthesis.targets``), or the output copied the guessed hip (2.39 from the
+    other walk against the paper's 1.93)."""
     from synthesis.evaluate import kinect_like_query
 
     capture = kinect_like_query(load(shared_data / "mocap/cmu_mb_bvh_01-09/07_01.bvh"), tmp_path, "q", seed=0,
