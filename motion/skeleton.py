@@ -107,6 +107,18 @@ class Skeleton:
         return [np.flatnonzero(self.depth == d) for d in range(1, int(self.depth.max(initial=0)) + 1)]
 
     @cached_property
+    def _ancestry(self) -> np.ndarray:
+        """(J, J) booleans: [k, j] when j is k or one of its ancestors; one vectorized step per level."""
+        inside = np.eye(self.n_joints, dtype=bool)
+        for level in self.levels:
+            inside[level] |= inside[self.parents[level]]
+        return inside
+
+    def subtree(self, joint: int) -> np.ndarray:
+        """The joint and every joint below it, in topological order."""
+        return np.flatnonzero(self._ancestry[:, joint])
+
+    @cached_property
     def children(self) -> list[list[int]]:
         kids: list[list[int]] = [[] for _ in self.names]
         for j, p in enumerate(self.parents):

@@ -57,6 +57,15 @@ class PhaseCycle:
         pos.flags.writeable = False
         return glob, pos
 
+    def with_kinematics(self, rotations: np.ndarray, root: np.ndarray, glob: np.ndarray, pos: np.ndarray) -> PhaseCycle:
+        """A cycle with new arrays whose kinematics (global quaternions, world positions) the caller already
+        knows, e.g. updated by a rigid turn of a few subtrees, so that they are not computed again."""
+        out = replace(self, rotations=rotations, root=root)
+        glob.flags.writeable = False
+        pos.flags.writeable = False
+        out.__dict__["kinematics"] = (glob, pos)
+        return out
+
     @property
     def stride(self) -> float:
         """Forward distance covered by the root over the cycle (m)."""

@@ -44,7 +44,7 @@ import numpy as np
 from analysis.descriptor import ANGLES, fit_sinusoids, sinusoid, wrap_angle
 from motion import Skeleton
 from motion.contacts import SPEED_TOL
-from motion.quaternions import quat_conjugate, quat_multiply
+from motion.quaternions import quat_apply, quat_conjugate, quat_multiply
 
 from .cycle import PhaseCycle
 from .targets import ALL_NAMES, GaitTargets
@@ -107,11 +107,14 @@ def _segments(skeleton: Skeleton) -> dict[str, tuple[int, int]]:
 def _angles(pos: np.ndarray, skeleton: Skeleton) -> dict[str, np.ndarray]:
     """Sagittal angle (S+1,) of every segment of :func:`_segments`: π/2 hanging down, smaller when the
     distal end is forward."""
-    out = {}
-    for name, (a, b) in _segments(skeleton).items():
-        v = pos[:, b] - pos[:, a]
-        out[name] = np.unwrap(np.arctan2(-v[:, 1], v[:, 2]))
-    return out
+    segments = _segments(skeleton)
+    proximal, distal = np.array(list(segments.values())).T
+    return dict(zip(segments, _sagittal(pos[:, distal] - pos[:, proximal]).T, strict=True))
+
+
+def _sagittal(v: np.ndarray) -> np.ndarray:
+    """Sagittal angles (S+1, K) of vectors (S+1, K, 3) as in :func:`_angles`, unwrapped along the phase."""
+    return np.unwrap(np.arctan2(-v[..., 1], v[..., 2]), axis=0)
 
 
 def _fits(curves: dict[str, np.ndarray], names) -> dict[str, np.ndarray]:
@@ -130,20 +133,30 @@ def cycle_fits(cycle: PhaseCycle) -> dict[str, np.ndarray]:
     return _fits(curves, (*ANGLES, "left_knee", "right_knee"))
 
 
-def rotate_about(cycle: PhaseCycle, turns: dict[int, np.ndarray], world: np.ndarray,
-                 axis: np.ndarray = _LATERAL) -> PhaseCycle:
+def rotate_about(cycle: PhaseCycle, turns: dict[int, np.ndarray], axis: np.ndarray = _LATERAL) -> PhaseCycle:
     """The cycle with each joint's segment turned by its angles (scalar or (S+1,)) rad about a world axis
-    (by default the lateral one: positive swings the distal end back), through its local rotation;
-    ``world`` holds the global quaternions (S+1, J, 4) of the joints' parents, which these turns must not
-    change (no joint may be an ancestor of another)."""
-    rotations = cycle.rotations.copy()
-    for joint, delta in turns.items():
-        g = world[:, cycle.skeleton.parents[joint]]
-        half = np.broadcast_to(np.asarray(delta, dtype=np.float64), (len(g),))[:, None] / 2
-        turn = np.concatenate([np.sin(half) * axis, np.cos(half)], axis=1)
-        change = quat_multiply(quat_conjugate(g), quat_multiply(turn, g))
-        rotations[:, joint] = quat_multiply(change, rotations[:, joint])
-    return replace(cycle, rotations=rotations)
+    (by default the lateral one: positive swings the distal end back), through its local rotation; no
+    joint may be an ancestor of another. A turn about a world axis through a joint moves the joint's
+    subtree rigidly, so the new cycle's kinematics are the old ones turned (global quaternions premultiplied
+    by the turn, positions rotated about the joint's) instead of a new forward-kinematics pass."""
+    skeleton = cycle.skeleton
+    joints = np.fromiter(turns, dtype=np.int64, count=len(turns))
+    glob, pos = cycle.kinematics
+    half = np.stack([np.broadcast_to(np.asarray(d, dtype=np.float64), (len(glob),)) for d in turns.values()],
+                    axis=1)[..., None] / 2
+    turn = np.concatenate([np.sin(half) * axis, np.cos(half)], axis=-1)           # (S+1, K, 4)
+    members = [skeleton.subtree(j) for j in joints]
+    moved = np.concatenate(members)
+    if len(np.unique(moved)) != len(moved):
+        raise ValueError(f"turned joints {joints.tolist()}: one is an ancestor of another")
+    owner = np.repeat(np.arange(len(joints)), [len(m) for m in members])
+    pivot = pos[:, joints[owner]]
+    glob, pos = glob.copy(), pos.copy()
+    glob[:, moved] = quat_multiply(turn[:, owner], glob[:, moved])
+    pos[:, moved] = pivot + quat_apply(turn[:, owner], pos[:, moved] - pivot)
+    rotations = cycle.rotations.copy()   # local = parent⁻¹ ⊗ global, the parents unturned
+    rotations[:, joints] = quat_multiply(quat_conjugate(glob[:, skeleton.parents[joints]]), glob[:, joints])
+    return cycle.with_kinematics(rotations, cycle.root, glob, pos)
 
 
 def wanted_fit(current: np.ndarray, targets: GaitTargets, angle: str, envelope: Envelope,
@@ -194,10 +207,9 @@ def match_step_width(cycle: PhaseCycle, width_m: float) -> PhaseCycle:
     outward = np.sign(rest[left_hip, 0] - rest[right_hip, 0]) or 1.0
     legs = cycle.skeleton.leg_length()
     width = max(width_m, MIN_STEP_WIDTH * legs)
-    world = cycle.kinematics[0]
     for _ in range(2):
         turn = float(np.clip((width - step_width(cycle)) / (2 * legs), -MAX_ABDUCTION, MAX_ABDUCTION))
-        cycle = rotate_about(cycle, {left_hip: outward * turn, right_hip: -outward * turn}, world, _FORWARD)
+        cycle = rotate_about(cycle, {left_hip: outward * turn, right_hip: -outward * turn}, _FORWARD)
     return cycle
 
 
@@ -215,10 +227,9 @@ def match_trunk_lean(cycle: PhaseCycle, lean: float) -> PhaseCycle:
     if not cycle.skeleton.has("pelvis", "neck", "spine"):
         return cycle
     spine = cycle.skeleton.require("spine")[0]
-    world = cycle.kinematics[0]
     for _ in range(2):
         tilt = float(np.clip(lean - trunk_lean(cycle), -MAX_TRUNK_TILT, MAX_TRUNK_TILT))
-        cycle = rotate_about(cycle, {spine: tilt}, world)
+        cycle = rotate_about(cycle, {spine: tilt})
     return cycle
 
 
@@ -236,12 +247,8 @@ def _knees(pos: np.ndarray, skeleton: Skeleton) -> dict[str, np.ndarray]:
 def _foot_pitches(pos: np.ndarray, skeleton: Skeleton) -> dict[int, np.ndarray]:
     """Sagittal angle (S+1,) of each foot's ankle → toe bone, keyed by the ankle joint (π/2 pointing down,
     0 level and forward), as in :func:`_angles`."""
-    out = {}
-    for side in ("left", "right"):
-        ankle, toe = skeleton.require(f"{side}_ankle", f"{side}_toe")
-        v = pos[:, toe] - pos[:, ankle]
-        out[ankle] = np.unwrap(np.arctan2(-v[:, 1], v[:, 2]))
-    return out
+    ankles, toes = np.array([skeleton.require(f"{side}_ankle", f"{side}_toe") for side in ("left", "right")]).T
+    return dict(zip(ankles.tolist(), _sagittal(pos[:, toes] - pos[:, ankles]).T, strict=True))
 
 
 def standing_weights(cycle: PhaseCycle, pos: np.ndarray, flat: bool = False) -> dict[int, np.ndarray]:
@@ -277,12 +284,11 @@ def keep_foot_pitch(cycle: PhaseCycle, pitches: dict[int, np.ndarray],
     non-linearity (a thigh turned out for the step width tilts the foot out of the sagittal plane)."""
     largest = 0.0
     for _ in range(2):
-        world, pos = cycle.kinematics
-        now = _foot_pitches(pos, cycle.skeleton)
+        now = _foot_pitches(cycle.kinematics[1], cycle.skeleton)
         turns = {ankle: weights[ankle] * np.clip(pitches[ankle] - now[ankle], -MAX_ANKLE_TURN, MAX_ANKLE_TURN)
                  for ankle in now}
         largest = max(largest, *(float(np.abs(t).max()) for t in turns.values()))
-        cycle = rotate_about(cycle, turns, world)
+        cycle = rotate_about(cycle, turns)
     return cycle, largest
 
 
@@ -308,9 +314,13 @@ def keep_stance_height(cycle: PhaseCycle, heights: dict[int, np.ndarray],
     if not len(known):
         return cycle
     lift = np.interp(np.arange(n), known, (total[:n] / np.maximum(weight[:n], 1e-12))[known], period=n)
+    lift = np.append(lift, lift[0])
     root = cycle.root.copy()
-    root[:, 1] += np.append(lift, lift[0])
-    return replace(cycle, root=root)
+    root[:, 1] += lift
+    glob, pos = cycle.kinematics
+    raised = pos.copy()
+    raised[..., 1] += lift[:, None]
+    return cycle.with_kinematics(cycle.rotations, root, glob, raised)
 
 
 def _towards(now: np.ndarray, goal: np.ndarray, fit: np.ndarray, phase: np.ndarray) -> np.ndarray:
@@ -346,8 +356,7 @@ def edit_cycle(cycle: PhaseCycle, targets: GaitTargets, envelope: Envelope) -> t
         keep_knee_timing(goals, before, side, clipped)
     edited = cycle
     for _ in range(PASSES):
-        world, pos = edited.kinematics
-        angles = _angles(pos, sk)
+        angles = _angles(edited.kinematics[1], sk)
         fits = _fits(angles, ANGLES)
         turns = {}
         for side in ("left", "right"):
@@ -355,8 +364,8 @@ def edit_cycle(cycle: PhaseCycle, targets: GaitTargets, envelope: Envelope) -> t
             turns[joints[hip][0]] = _hip_limits(_towards(angles[hip], goals[hip], fits[hip], phase)) - angles[hip]
             goal, fit = goals[arm], fits[arm]
             turns[joints[f"{side}_upper_arm"][0]] = sinusoid(goal, phase)[0] - goal[2] - (sinusoid(fit, phase)[0] - fit[2])
-        edited = rotate_about(edited, turns, world)
-        world, pos = edited.kinematics
+        edited = rotate_about(edited, turns)
+        pos = edited.kinematics[1]
         angles, knees = _angles(pos, sk), _knees(pos, sk)
         knee_fits = _fits(knees, knees)
         turns = {}
@@ -368,7 +377,7 @@ def edit_cycle(cycle: PhaseCycle, targets: GaitTargets, envelope: Envelope) -> t
             knee = f"{side}_knee"
             want = np.clip(_towards(knees[knee], goals[knee], knee_fits[knee], phase), 0.0, KNEE_FLEXION_MAX)
             turns[knee_joint[side]] = want - knees[knee]
-        edited = rotate_about(edited, turns, world)
+        edited = rotate_about(edited, turns)
     legs = edited.skeleton.leg_length()
     if targets.reliable("step_width_per_leg"):
         width = targets.toward("step_width_per_leg", step_width(edited) / legs)

@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 
 from analysis.descriptor import DESCRIPTOR_NAMES, wrap_angle
+from motion.motion import forward_kinematics
 from motion.walker import WalkerParams, generate_walker, with_changes
 from synthesis.database import GaitDatabase
 from synthesis.edit import (
@@ -19,6 +20,7 @@ from synthesis.edit import (
     _lowest_foot_points,
     cycle_fits,
     edit_cycle,
+    rotate_about,
     standing_weights,
     step_width,
     trunk_lean,
@@ -62,6 +64,31 @@ def test_edited_cycle_takes_the_query_figures(setting):
     assert report["clipped"] == []
     angle, rot = edited.seam_error()
     assert angle < 1e-6  # still loops
+
+
+def test_a_turn_updates_the_kinematics_as_forward_kinematics_would(setting):
+    """``rotate_about`` turns the subtrees rigidly instead of recomputing the kinematics: both must agree
+    (the recomputation is the oracle), and only the turned joints' subtrees may move."""
+    database, _, _ = setting
+    cycle = database.cycle(0)
+    sk = cycle.skeleton
+    left_hip, right_shoulder, spine = sk.require("left_hip", "right_shoulder", "spine")
+    swing = np.linspace(0.0, 0.4, cycle.n_samples + 1)
+    turned = rotate_about(cycle, {left_hip: swing, right_shoulder: -0.3})
+    turned = rotate_about(turned, {spine: 0.1}, np.array([0.0, 0.0, 1.0]))
+    glob, pos = forward_kinematics(sk, turned.rotations, turned.root)
+    assert np.allclose(turned.kinematics[1], pos, atol=1e-12)
+    assert np.allclose(np.abs(np.einsum("sjk,sjk->sj", turned.kinematics[0], glob)), 1.0, atol=1e-12)
+    once = rotate_about(cycle, {left_hip: swing})
+    still = np.setdiff1d(np.arange(sk.n_joints), sk.subtree(left_hip))
+    below = set(sk.subtree(left_hip).tolist())
+    assert set(sk.require("left_hip", "left_knee", "left_ankle", "left_toe")) <= below
+    assert not set(sk.require("right_knee", "pelvis")) & below
+    assert np.array_equal(once.kinematics[1][:, still], cycle.kinematics[1][:, still])
+    ankle = sk.require("left_ankle")[0]
+    assert not np.allclose(once.kinematics[1][:, ankle], cycle.kinematics[1][:, ankle])
+    with pytest.raises(ValueError, match="ancestor"):
+        rotate_about(cycle, {left_hip: 0.1, sk.require("left_knee")[0]: 0.1})
 
 
 def test_an_unreliable_figure_is_left_as_blended(setting):
