@@ -114,13 +114,14 @@ class WeightFit:
     incompatible: int
 
 
-def rotation_gap_deg(rotations: np.ndarray, anchor: int) -> np.ndarray:
-    """How far each cycle's joint rotations (K, S+1, J, 4) are from the anchor cycle's: per joint the mean
-    angle over phase samples, then the ``GAP_PERCENTILE``-th percentile over joints, in degrees."""
+def rotation_gap_deg(rotations: np.ndarray, anchors: np.ndarray) -> np.ndarray:
+    """How far each cycle's joint rotations (K, S+1, J, 4) are from each anchor cycle's (``anchors``, A
+    indices into the K): per joint the mean angle over phase samples, then the ``GAP_PERCENTILE``-th
+    percentile over joints, in degrees, (A, K); every anchor in one pass."""
     r = np.asarray(rotations, dtype=np.float64)
-    dot = np.abs(np.einsum("ksjq,sjq->ksj", r, r[anchor]))
-    per_joint = np.degrees(2 * np.arccos(np.clip(dot, 0.0, 1.0))).mean(axis=1)
-    return np.percentile(per_joint, GAP_PERCENTILE, axis=1)
+    dot = np.abs(np.einsum("ksjq,asjq->aksj", r, r[np.asarray(anchors)]))
+    per_joint = np.degrees(2 * np.arccos(np.clip(dot, 0.0, 1.0))).mean(axis=2)
+    return np.percentile(per_joint, GAP_PERCENTILE, axis=2)
 
 
 def _nnls_blend(query: np.ndarray, rows: np.ndarray) -> tuple[np.ndarray, float]:
@@ -150,8 +151,9 @@ def fit_weights(query: np.ndarray, features: np.ndarray, scale: np.ndarray, mask
     loaded = np.asarray(rotations[rows], dtype=np.float64)
     position = {int(r): k for k, r in enumerate(rows)}
     best = None
-    for anchor in near[:N_ANCHORS]:
-        gap = rotation_gap_deg(loaded, position[int(anchor)])
+    anchors = near[:N_ANCHORS]
+    gaps = rotation_gap_deg(loaded, [position[int(a)] for a in anchors])
+    for gap in gaps:
         pool = np.array([k for k in near if gap[position[int(k)]] <= MAX_ROTATION_GAP_DEG][:n_candidates])
         w, residual = _nnls_blend(query[use] / scale[use], features[pool][:, use] / scale[use])
         if best is None or residual < best[2] - 1e-9:
