@@ -17,6 +17,8 @@ from motion import Motion, Skeleton
 from motion.errors import GaitwebError
 from motion.motion import TRACKED
 
+from .targets import column_nanmedian
+
 RATIO_LIMITS = (0.6, 1.6)
 
 
@@ -39,21 +41,20 @@ def segments(skeleton: Skeleton) -> list[tuple[str, str]]:
 
 
 def measure_segments(capture: Motion, pairs: list[tuple[str, str]]) -> dict[tuple[str, str], float]:
-    """Median length (m) of each (canonical, canonical) segment the capture has, over tracked frames."""
+    """Median length (m) of each (canonical, canonical) segment the capture has, over the frames where both
+    ends are tracked (at least 3); every segment in one pass."""
     sk = capture.skeleton
+    present = [(a, b) for a, b in pairs if sk.has(a, b)]
+    if not present:
+        return {}
+    ends = np.array([sk.require(a, b) for a, b in present])
     positions = capture.world_positions()
-    lengths = {}
-    for a, b in pairs:
-        if not sk.has(a, b):
-            continue
-        ia, ib = sk.require(a, b)
-        d = np.linalg.norm(positions[:, ib] - positions[:, ia], axis=1)
-        ok = np.isfinite(d)
-        if capture.tracking is not None:
-            ok &= (capture.tracking[:, ia] == TRACKED) & (capture.tracking[:, ib] == TRACKED)
-        if ok.sum() >= 3:
-            lengths[(a, b)] = float(np.median(d[ok]))
-    return lengths
+    d = np.linalg.norm(positions[:, ends[:, 1]] - positions[:, ends[:, 0]], axis=2)
+    ok = np.isfinite(d)
+    if capture.tracking is not None:
+        ok &= (capture.tracking[:, ends[:, 0]] == TRACKED) & (capture.tracking[:, ends[:, 1]] == TRACKED)
+    median = column_nanmedian(np.where(ok, d, np.nan))
+    return {pair: float(m) for pair, m, n in zip(present, median, ok.sum(axis=0), strict=True) if n >= 3}
 
 
 def symmetric(lengths: dict[str, float]) -> dict[str, float]:
