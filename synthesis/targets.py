@@ -17,6 +17,7 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from dataclasses import dataclass, field
+from functools import cache
 
 import numpy as np
 
@@ -154,6 +155,7 @@ def guess_errors(motion: Motion, figures: np.ndarray, leg_m: float) -> np.ndarra
     sk, pos = motion.skeleton, motion.world_positions()
     wrist = "wrist" if sk.has("left_wrist", "right_wrist") else "hand"
 
+    @cache  # each segment's length once, though several figures ask for it
     def length(a: str, b: str) -> float:
         if a not in sk.canonical or b not in sk.canonical:
             return float("nan")
