@@ -48,6 +48,7 @@ from .filters import fill_gaps, gap_frames, true_runs
 from .frames import WALKING_SPEED, body_facing, to_walker_frame
 from .motion import INFERRED, NOT_TRACKED, TRACKED, Motion
 from .names import CANONICAL_JOINTS, canonical_name, normalize
+from .signal import nanmedian
 from .skeleton import Skeleton
 
 
@@ -272,20 +273,18 @@ def _hierarchy(names: list[str]) -> tuple[list[str], np.ndarray]:
 
 def _median_offsets(positions: np.ndarray, parents: np.ndarray, tracking: np.ndarray | None) -> np.ndarray:
     """Rest offsets: median parent→child vectors over frames where both joints are valid (and tracked,
-    when states are known)."""
-    offsets = np.zeros((positions.shape[1], 3))
-    root = positions[:, 0][np.isfinite(positions[:, 0]).all(axis=1)]
-    if len(root):
-        offsets[0] = np.median(root, axis=0)
-    for j in range(1, positions.shape[1]):
-        bone = positions[:, j] - positions[:, parents[j]]
-        ok = np.isfinite(bone).all(axis=1)
-        if tracking is not None:
-            tracked = ok & (tracking[:, j] == TRACKED) & (tracking[:, parents[j]] == TRACKED)
-            ok = tracked if tracked.sum() >= 3 else ok
-        if ok.any():
-            offsets[j] = np.median(bone[ok], axis=0)
-    return offsets
+    when states are known and at least 3 such frames exist); the root's is its median position. Every
+    joint at once: the valid frames' vectors are kept, the others set NaN, and one sort takes the medians."""
+    bones = positions.copy()
+    bones[:, 1:] -= positions[:, parents[1:]]
+    ok = np.isfinite(bones).all(axis=2)
+    if tracking is not None:
+        tracked = ok & (tracking == TRACKED)
+        tracked[:, 1:] &= tracking[:, parents[1:]] == TRACKED
+        use = tracked.sum(axis=0) >= 3
+        use[0] = False
+        ok[:, use] = tracked[:, use]
+    return np.nan_to_num(nanmedian(np.where(ok[..., None], bones, np.nan), axis=0), nan=0.0)
 
 
 # ----------------------------------------------------------------------------- detectors
@@ -319,11 +318,9 @@ def detect_body_switches(motion: Motion, *, max_body_speed: float = THRESHOLDS.m
     window = max(3, int(round(0.5 * motion.fps)))
     if torso is not None and len(torso) >= 2 * window:
         padded = np.concatenate([np.full(window, np.nan), torso, np.full(window, np.nan)])
-        windows = sliding_window_view(padded, window)
-        with warnings.catch_warnings(), np.errstate(all="ignore"):
-            warnings.simplefilter("ignore", RuntimeWarning)  # all-NaN windows give NaN, handled below
-            before = np.nanmedian(windows[: len(torso)], axis=1)
-            after = np.nanmedian(windows[window : window + len(torso)], axis=1)
+        medians = nanmedian(sliding_window_view(padded, window), axis=1)  # all-NaN windows: NaN, handled below
+        before, after = medians[: len(torso)], medians[window : window + len(torso)]
+        with np.errstate(all="ignore"):
             ratio = np.nan_to_num(np.abs(np.log(after / before)))
         ratio[:window] = 0.0
         ratio[len(ratio) - window :] = 0.0
@@ -381,11 +378,11 @@ def detect_leg_dropout(motion: Motion, sensor: str | None, *, max_inferred_s: fl
     for shift in range(3):
         frozen[shift : shift + len(triple)] |= triple
     bad[:, legs] |= frozen
-    for j in legs:
-        length = np.linalg.norm(pos[:, j] - pos[:, sk.parents[j]], axis=1)
-        median = np.nanmedian(length) if np.isfinite(length).any() else np.nan
-        if np.isfinite(median) and median > 0:
-            bad[:, j] |= np.abs(length / median - 1) > leg_bone_tolerance
+    length = np.linalg.norm(leg_pos - pos[:, sk.parents[legs]], axis=2)
+    median = nanmedian(length, axis=0)
+    usable = np.isfinite(median) & (median > 0)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        bad[:, legs] |= usable & (np.abs(length / median - 1) > leg_bone_tolerance)
     return bad
 
 

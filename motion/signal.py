@@ -13,6 +13,8 @@ against scipy on random and real signals; everything else in the project keeps u
   initial state, by FFT, so no per-sample Python loop runs.
 - :func:`find_peaks` = ``scipy.signal.find_peaks(x, prominence=p, distance=d)[0]``.
 - :func:`moving_average` = ``scipy.ndimage.uniform_filter1d(x, size, axis=0, mode="nearest")``.
+- :func:`nanmedian` = ``numpy.nanmedian(x, axis)`` by one sort (numpy's own goes through masked arrays
+  below 600 samples per lane, about ten times slower on the cleaning's small per-joint columns).
 """
 
 from __future__ import annotations
@@ -145,3 +147,16 @@ def moving_average(values: np.ndarray, size: int) -> np.ndarray:
     sums = np.cumsum(padded, axis=0)
     sums = np.concatenate([np.zeros_like(sums[:1]), sums])
     return (sums[size:] - sums[:-size]) / size
+
+
+def nanmedian(values: np.ndarray, axis: int = 0) -> np.ndarray:
+    """Median along ``axis`` ignoring NaN, as ``np.nanmedian`` computes it (the middle value, or the mean of
+    the two middle ones), NaN for an all-NaN lane and without its warning: one sort puts NaN last, then
+    each lane's finite count picks its middle."""
+    ordered = np.sort(values, axis=axis)
+    if ordered.shape[axis] == 0:
+        return np.full(np.delete(ordered.shape, axis), np.nan)
+    count = np.count_nonzero(~np.isnan(ordered), axis=axis, keepdims=True)
+    low = np.take_along_axis(ordered, np.maximum((count - 1) // 2, 0), axis=axis)
+    high = np.take_along_axis(ordered, np.minimum(count // 2, ordered.shape[axis] - 1), axis=axis)
+    return np.squeeze(np.where(count > 0, (low + high) / 2, np.nan), axis=axis)

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import subprocess
 import sys
+import warnings
 from pathlib import Path
 
 import numpy as np
@@ -61,6 +62,19 @@ def test_moving_average_equals_uniform_filter1d(size: int) -> None:
     values = RNG.normal(size=(50, 2))
     np.testing.assert_allclose(signal.moving_average(values, size),
                                uniform_filter1d(values, size, axis=0, mode="nearest"), atol=1e-12)
+
+
+@pytest.mark.parametrize("shape", [(181, 25, 3), (40, 15), (1, 4), (9,), (0, 3)])
+def test_nanmedian_equals_numpy_with_gaps_ties_and_all_nan_lanes(shape: tuple[int, ...]) -> None:
+    values = np.round(RNG.normal(size=shape), 1)          # rounded: ties in the middle
+    values[RNG.random(shape) < 0.3] = np.nan
+    if len(shape) > 1 and shape[0]:
+        values[:, 0] = np.nan                             # an all-NaN lane along axis 0
+    for axis in range(len(shape)):
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", RuntimeWarning)
+            expected = np.nanmedian(values, axis=axis)
+        np.testing.assert_array_equal(signal.nanmedian(values, axis=axis), expected)
 
 
 @pytest.mark.parametrize("order", ["ZYX", "ZXY", "YXZ", "XYZ", "zyx", "ZXZ", "Z", "XY"])
