@@ -217,10 +217,12 @@ def _signals(motion: Motion, cutoff_hz: float) -> _Signals:
                for foot, joints in feet.items()}
     direction = _directions(motion, velocity, speed, pelvis, bridged)
     heading = np.unwrap(np.arctan2(direction[:, 0], direction[:, 2]))
-    heel, toe = {}, {}
-    for foot in FEET:
-        heel[foot] = _smooth(np.einsum("fk,fk->f", bridged[foot]["ankle"] - pelvis, direction), fps, cutoff_hz)
-        toe[foot] = _smooth(np.einsum("fk,fk->f", bridged[foot]["toe"] - pelvis, direction), fps, cutoff_hz)
+    # the four foot signals (heel, toe of each foot) as the columns of one filter call
+    along = np.stack([np.einsum("fk,fk->f", bridged[foot][part] - pelvis, direction)
+                      for foot in FEET for part in ("ankle", "toe")], axis=1)
+    smooth = _smooth(along, fps, cutoff_hz)
+    heel = {foot: smooth[:, 2 * i] for i, foot in enumerate(FEET)}
+    toe = {foot: smooth[:, 2 * i + 1] for i, foot in enumerate(FEET)}
     valid = {foot: _short_gaps_bridged(v, max_gap) for foot, v in raw_valid.items()}
     return _Signals(fps=fps, valid=valid, heel=heel, toe=toe, heading=heading, pelvis=pelvis)
 
@@ -258,7 +260,8 @@ def _peaks(signal: np.ndarray, valid: np.ndarray, fps: float) -> np.ndarray:
     """Sub-frame positions of the maxima of ``signal`` that stand out as steps (valid frames only)."""
     if valid.sum() < 3:
         return np.empty(0)
-    spread = np.percentile(signal[valid], 95) - np.percentile(signal[valid], 5)
+    high, low = np.percentile(signal[valid], [95, 5])
+    spread = high - low
     prominence = max(MIN_PROMINENCE_M, PROMINENCE_SHARE * spread)
     index = find_peaks(signal, prominence=prominence, distance=max(1, int(0.5 * MIN_CYCLE_S * fps)))
     index = index[(index > 0) & (index < len(signal) - 1)]

@@ -20,6 +20,7 @@ against scipy on random and real signals; everything else in the project keeps u
 from __future__ import annotations
 
 import math
+from functools import lru_cache
 
 import numpy as np
 
@@ -43,18 +44,26 @@ def butter2_coefficients(normalized_cutoff: float) -> tuple[np.ndarray, np.ndarr
 def _free_responses(a: np.ndarray, length: int) -> tuple[np.ndarray, np.ndarray]:
     """Outputs g0, g1 of the transposed direct-form II biquad with denominator ``a`` and no input, from the
     unit initial states (z0, z1) = (1, 0) and (0, 1); at most ``length`` samples, cut where they have decayed
-    below :data:`IMPULSE_TAIL` (both obey y[n] = -a1 y[n-1] - a2 y[n-2] from n = 2 on)."""
-    radius = math.sqrt(abs(a[2]))  # of the two poles; below 1 for every Butterworth design
-    length = min(length, int(math.ceil(math.log(IMPULSE_TAIL) / math.log(max(radius, 1e-3)))) + 8)
-    a1, a2 = float(a[1]), float(a[2])
+    below :data:`IMPULSE_TAIL` (read-only: shared between calls, see :func:`_decays`)."""
+    g0, g1 = _decays(float(a[1]), float(a[2]))
+    return g0[:length], g1[:length]
+
+
+@lru_cache(maxsize=32)
+def _decays(a1: float, a2: float) -> tuple[np.ndarray, np.ndarray]:
+    """The whole free responses of :func:`_free_responses` (both obey y[n] = -a1 y[n-1] - a2 y[n-2] from
+    n = 2 on), computed once per denominator: a query's capture is filtered at the same few cutoffs
+    several times, and the scalar recursion costs more than the FFT filtering itself."""
+    radius = math.sqrt(abs(a2))  # of the two poles; below 1 for every Butterworth design
+    length = int(math.ceil(math.log(IMPULSE_TAIL) / math.log(max(radius, 1e-3)))) + 8
     g0, g1 = np.zeros(length), np.zeros(length)
     g0[0], g1[0] = 1.0, 0.0
-    if length > 1:
-        g0[1], g1[1] = -a1, 1.0
+    g0[1], g1[1] = -a1, 1.0
     # a scalar recursion over the response's taps (about 90 for a 6 Hz cutoff at 60 fps), not over the signal
     for n in range(2, length):
         g0[n] = -a1 * g0[n - 1] - a2 * g0[n - 2]
         g1[n] = -a1 * g1[n - 1] - a2 * g1[n - 2]
+    g0.flags.writeable = g1.flags.writeable = False
     return g0, g1
 
 
