@@ -140,27 +140,79 @@ def _fill_array(
     values: np.ndarray, missing: np.ndarray, max_frames: int, fps: float, names: list[str]
 ) -> tuple[np.ndarray, list[tuple[int, int, int]], list[str]]:
     """Fill the short inner gaps of ``values`` (F, K, D) where ``missing`` (F, K); returns the filled
-    array, the filled runs (k, start, stop) and a description of the runs left alone."""
-    # imported here: motion.cycles imports this module, and its path needs numpy only (motion.signal)
-    from scipy.interpolate import PchipInterpolator
+    array, the filled runs (k, start, stop) and a description of the runs left alone.
 
+    The fill is scipy's ``PchipInterpolator`` through each column's valid frames, evaluated in its gaps;
+    a gap's cubic depends only on the valid frames either side of it and their neighbours, so every gap of
+    every column is computed at once from those four frames (the same formulas in the same order: equal to
+    scipy's up to float rounding, ``tests/test_filters.py``)."""
+    F, K = missing.shape
+    edges = np.diff(np.pad(missing, ((1, 1), (0, 0))).astype(np.int8), axis=0).T    # (K, F + 1)
+    column, start = np.nonzero(edges == 1)                                            # runs, by column
+    stop = np.nonzero(edges == -1)[1]
+    inner = (start > 0) & (stop < F) & (stop - start <= max_frames)
+    filled = list(zip(column[inner].tolist(), start[inner].tolist(), stop[inner].tolist(), strict=True))
+    left = [f"{names[k]} {a / fps:.2f}-{b / fps:.2f} s" for k, a, b in zip(column[~inner], start[~inner],
+                                                                           stop[~inner], strict=True)]
     values = values.copy()
-    frames = np.arange(len(values))
-    filled: list[tuple[int, int, int]] = []
-    left: list[str] = []
-    for k in np.flatnonzero(missing.any(axis=0)):
-        good = ~missing[:, k]
-        for a, b in true_runs(missing[:, k]):
-            if a > 0 and b < len(values) and b - a <= max_frames and good.sum() >= 2:
-                filled.append((k, a, b))
-            else:
-                left.append(f"{names[k]} {a / fps:.2f}-{b / fps:.2f} s")
-        inner = [(a, b) for kk, a, b in filled if kk == k]
-        if inner:
-            interpolator = PchipInterpolator(frames[good], values[good, k], axis=0)
-            for a, b in inner:
-                values[a:b, k] = interpolator(frames[a:b])
+    if filled:
+        k, a, b = column[inner], start[inner], stop[inner]
+        values[_gap_frames(a, b), np.repeat(k, b - a)] = _pchip_in_gaps(values, ~missing, k, a, b)
     return values, filled, left
+
+
+def _gap_frames(start: np.ndarray, stop: np.ndarray) -> np.ndarray:
+    """The frames start..stop-1 of every run, concatenated."""
+    lengths = stop - start
+    return np.arange(lengths.sum()) - np.repeat(np.cumsum(lengths) - lengths - start, lengths)
+
+
+def _pchip_in_gaps(values: np.ndarray, good: np.ndarray, k: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """PCHIP values (frames of every gap, D) in the gaps a..b-1 of columns k, from the valid frames of each
+    column (``good`` (F, K)): the knots a-1 and b, their derivatives from the valid frames before and after
+    them (scipy's weighted harmonic mean, its one-sided end formula, or the slope when a column has just
+    those two), then scipy's cubic Hermite coefficients evaluated as its ``PPoly`` does."""
+    F = len(values)
+    frames = np.arange(F)[:, None]
+    before = np.maximum.accumulate(np.where(good, frames, -1), axis=0)               # last valid ≤ f
+    after = np.minimum.accumulate(np.where(good, frames, F)[::-1], axis=0)[::-1]     # first valid ≥ f
+    lo, hi = a - 1, b
+    prev = np.where(lo > 0, before[np.maximum(lo - 1, 0), k], -1)
+    nxt = np.where(hi + 1 < F, after[np.minimum(hi + 1, F - 1), k], F)
+    has_prev, has_next = (prev >= 0)[:, None], (nxt < F)[:, None]
+    y_lo, y_hi = values[lo, k], values[hi, k]
+    y_prev, y_next = values[np.maximum(prev, 0), k], values[np.minimum(nxt, F - 1), k]
+    h = (hi - lo).astype(np.float64)[:, None]
+    h_prev, h_next = (lo - prev).astype(np.float64)[:, None], (nxt - hi).astype(np.float64)[:, None]
+    slope = (y_hi - y_lo) / h
+    with np.errstate(divide="ignore", invalid="ignore"):
+        slope_prev, slope_next = (y_lo - y_prev) / h_prev, (y_next - y_hi) / h_next
+        d_lo = np.where(has_prev, _pchip_inner(h_prev, h, slope_prev, slope),
+                        np.where(has_next, _pchip_end(h, h_next, slope, slope_next), slope))
+        d_hi = np.where(has_next, _pchip_inner(h, h_next, slope, slope_next),
+                        np.where(has_prev, _pchip_end(h, h_prev, slope, slope_prev), slope))
+    t = (d_lo + d_hi - 2 * slope) / h
+    c0, c1, c2, c3 = t / h, (slope - d_lo) / h - t, d_lo, y_lo
+    gap = np.repeat(np.arange(len(k)), b - a)
+    s = (_gap_frames(a, b) - lo[gap]).astype(np.float64)[:, None]
+    return c3[gap] + c2[gap] * s + c1[gap] * (s * s) + c0[gap] * (s * s * s)
+
+
+def _pchip_inner(h_before: np.ndarray, h_after: np.ndarray, m_before: np.ndarray, m_after: np.ndarray) -> np.ndarray:
+    """PCHIP derivative at an inner knot: 0 where the slopes either side differ in sign or one is 0,
+    else their weighted harmonic mean (scipy's ``_find_derivatives``)."""
+    flat = (np.sign(m_after) != np.sign(m_before)) | (m_after == 0) | (m_before == 0)
+    w1, w2 = 2 * h_after + h_before, h_after + 2 * h_before
+    return np.where(flat, 0.0, 1.0 / ((w1 / m_before + w2 / m_after) / (w1 + w2)))
+
+
+def _pchip_end(h0: np.ndarray, h1: np.ndarray, m0: np.ndarray, m1: np.ndarray) -> np.ndarray:
+    """PCHIP derivative at an end knot: the one-sided three-point estimate, kept shape-preserving (scipy's
+    ``PchipInterpolator._edge_case``)."""
+    d = ((2 * h0 + h1) * m0 - h0 * m1) / (h0 + h1)
+    wrong_sign = np.sign(d) != np.sign(m0)
+    overshoot = ~wrong_sign & (np.sign(m0) != np.sign(m1)) & (np.abs(d) > 3.0 * np.abs(m0))
+    return np.where(wrong_sign, 0.0, np.where(overshoot, 3.0 * m0, d))
 
 
 def gap_frames(max_gap_s: float, fps: float) -> int:

@@ -123,6 +123,38 @@ def test_fill_gaps_fills_a_short_gap_and_leaves_a_long_one():
     assert any("unfilled" in w and "LeftAnkle 2.67-3.67 s" in w for w in out.warnings)
 
 
+@pytest.mark.parametrize("seed", range(6))
+def test_fill_gaps_equals_scipy_pchip_per_joint(seed: int) -> None:
+    """Every gap of every joint at once gives what one PchipInterpolator per joint gives: gaps next to
+    each other, at the ends, with only two or three valid frames, flat and monotone stretches."""
+    from scipy.interpolate import PchipInterpolator
+
+    rng = np.random.default_rng(seed)
+    frames, joints = 40, 8
+    pos = np.cumsum(rng.normal(size=(frames, joints, 3)), axis=0)
+    pos[10:20, 0] = 1.5                                   # flat: zero slopes either side of a gap
+    pos[:, 1] = np.arange(frames)[:, None] ** 2.0         # monotone
+    missing = rng.random((frames, joints)) < 0.35
+    missing[:, 2] = True
+    missing[[5, 9], 2] = False                            # two valid frames: linear
+    missing[:, 3] = ~np.isin(np.arange(frames), [3, 6, 9])  # three valid frames
+    pos[missing] = np.nan
+    m = Motion(Skeleton([f"J{j}" for j in range(joints)], [-1] + [0] * (joints - 1), np.zeros((joints, 3))),
+               30.0, positions=pos)
+    out = fill_gaps(m, max_gap_s=0.2)
+    expected = pos.copy()
+    t = np.arange(frames)
+    for j in range(joints):
+        good = ~missing[:, j]
+        pchip = PchipInterpolator(t[good], pos[good, j], axis=0)
+        edges = np.flatnonzero(np.diff(np.r_[0, missing[:, j].astype(int), 0]))
+        for a, b in zip(edges[::2], edges[1::2], strict=True):
+            if a > 0 and b < frames and b - a <= 6:
+                expected[a:b, j] = pchip(t[a:b])
+    np.testing.assert_allclose(out.positions, expected, rtol=1e-13, atol=1e-12)
+    assert np.isnan(out.positions).any() and not np.array_equal(np.isnan(out.positions), np.isnan(pos))
+
+
 def test_fill_gaps_does_not_extrapolate_at_the_ends():
     m = chain(60)
     pos = m.positions.copy()
