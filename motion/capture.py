@@ -44,7 +44,7 @@ from scipy.interpolate import interp1d
 from scipy.ndimage import uniform_filter1d
 
 from .errors import GaitwebError, MotionFormatError
-from .filters import fill_gaps, gap_frames, true_runs
+from .filters import column_runs, fill_gaps, gap_frames, true_runs
 from .frames import WALKING_SPEED, body_facing, to_walker_frame
 from .motion import INFERRED, NOT_TRACKED, TRACKED, Motion
 from .names import CANONICAL_JOINTS, canonical_name, normalize
@@ -232,14 +232,13 @@ def _role(name: str) -> str | None:
 def _hierarchy(names: list[str]) -> tuple[list[str], np.ndarray]:
     """Joint order (parents first, independent of the file's column order) and parent indices."""
     roles = {n: _role(n) for n in names}
+    order_key = {c: i for i, c in enumerate(CANONICAL_JOINTS)}
+    keys = {n: (order_key.get(roles[n] or "", len(order_key)), normalize(n)) for n in names}  # once per name
     by_role: dict[str, str] = {}
-    for n in sorted(names, key=normalize):
+    for n in sorted(names, key=lambda n: keys[n][1]):
         if roles[n] and roles[n] not in by_role:
             by_role[roles[n]] = n
-    order_key = {c: i for i, c in enumerate(CANONICAL_JOINTS)}
-
-    def sort_key(n: str) -> tuple[int, str]:
-        return (order_key.get(roles[n] or "", len(order_key)), normalize(n))
+    sort_key = keys.__getitem__
 
     root = by_role.get("pelvis") or min(names, key=sort_key)
     parent_of: dict[str, str] = {}
@@ -368,10 +367,10 @@ def detect_leg_dropout(motion: Motion, sensor: str | None, *, max_inferred_s: fl
     bad[:, legs] |= ~np.isfinite(leg_pos).all(axis=2)          # missing (NaN) is not tracked either
     if motion.tracking is not None:
         bad[:, legs] |= motion.tracking[:, legs] == NOT_TRACKED
-        longest = max_inferred_s * motion.fps
-        for j in legs:
-            for a, b in true_runs(motion.tracking[:, j] == INFERRED):
-                bad[a:b, j] |= b - a > longest
+        column, start, stop = column_runs(motion.tracking[:, legs] == INFERRED)
+        long = stop - start > max_inferred_s * motion.fps
+        for k, a, b in zip(column[long], start[long], stop[long], strict=True):
+            bad[a:b, legs[k]] = True
     same = (np.abs(np.diff(leg_pos, axis=0)) < 1e-7).all(axis=2)  # frame f+1 equals frame f
     triple = same[1:] & same[:-1]  # frames f, f+1, f+2 identical
     frozen = np.zeros(leg_pos.shape[:2], bool)

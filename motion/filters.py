@@ -136,6 +136,14 @@ def true_runs(mask: np.ndarray) -> list[tuple[int, int]]:
     return list(zip(np.flatnonzero(edges == 1), np.flatnonzero(edges == -1), strict=True))
 
 
+def column_runs(mask: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Half-open runs where ``mask`` (F, K) is true, in every column at once: (column, start, stop) arrays,
+    by column then start (what :func:`true_runs` gives column by column)."""
+    edges = np.diff(np.pad(mask, ((1, 1), (0, 0))).astype(np.int8), axis=0).T      # (K, F + 1)
+    column, start = np.nonzero(edges == 1)
+    return column, start, np.nonzero(edges == -1)[1]
+
+
 def _fill_array(
     values: np.ndarray, missing: np.ndarray, max_frames: int, fps: float, names: list[str]
 ) -> tuple[np.ndarray, list[tuple[int, int, int]], list[str]]:
@@ -146,10 +154,8 @@ def _fill_array(
     a gap's cubic depends only on the valid frames either side of it and their neighbours, so every gap of
     every column is computed at once from those four frames (the same formulas in the same order: equal to
     scipy's up to float rounding, ``tests/test_filters.py``)."""
-    F, K = missing.shape
-    edges = np.diff(np.pad(missing, ((1, 1), (0, 0))).astype(np.int8), axis=0).T    # (K, F + 1)
-    column, start = np.nonzero(edges == 1)                                            # runs, by column
-    stop = np.nonzero(edges == -1)[1]
+    F = len(missing)
+    column, start, stop = column_runs(missing)
     inner = (start > 0) & (stop < F) & (stop - start <= max_frames)
     filled = list(zip(column[inner].tolist(), start[inner].tolist(), stop[inner].tolist(), strict=True))
     left = [f"{names[k]} {a / fps:.2f}-{b / fps:.2f} s" for k, a, b in zip(column[~inner], start[~inner],

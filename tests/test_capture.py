@@ -16,6 +16,7 @@ from motion.capture import (
     Thresholds,
     clean_capture,
     confidence_to_tracking,
+    detect_leg_dropout,
 )
 from motion.cycles import recording_cycles
 from motion.errors import GaitwebError, MotionFormatError
@@ -67,6 +68,23 @@ def test_a_long_leg_dropout_cuts_unless_the_threshold_allows_it():
     assert all(any("legs out of view" in w for w in m.warnings) for m in cut)
     bridged, _ = clean_capture(raw, thresholds=dataclasses.replace(THRESHOLDS, max_gap_s=0.6))
     assert len(bridged) == 1 and bridged[0].n_frames == len(times)
+
+
+def test_a_leg_joint_inferred_longer_than_the_threshold_is_blanked_a_shorter_run_kept():
+    names, positions, times = _keypoints()
+    tracking = np.full(positions.shape[:2], TRACKED, dtype=np.int8)
+    ankle, knee = names.index("left_ankle"), names.index("right_knee")
+    tracking[20:60, ankle] = INFERRED                              # 1.3 s: over max_inferred_s
+    tracking[70:90, ankle] = INFERRED                              # 0.7 s: trusted
+    tracking[100:125, knee] = INFERRED
+    motion = clean_capture(RawCapture(names=names, positions=positions, times=times, tracking=tracking,
+                                      space="world", sensor="video"), clean=False, walker_frame=False)[0][0]
+    bad = detect_leg_dropout(motion, "video")
+    j_ankle, j_knee = motion.skeleton.canonical["left_ankle"], motion.skeleton.canonical["right_knee"]
+    assert bad[20:60, j_ankle].all() and not bad[60:100, j_ankle].any() and not bad[:20, j_ankle].any()
+    assert not bad[:, j_knee].any()
+    longer = detect_leg_dropout(motion, "video", max_inferred_s=0.5)
+    assert longer[70:90, j_ankle].all() and longer[100:125, j_knee].all() and not longer[90:100, j_ankle].any()
 
 
 def test_a_gap_in_the_timestamps_splits_and_irregular_ones_are_resampled():

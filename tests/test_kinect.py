@@ -631,6 +631,11 @@ HEADER = "Time_ms,SpineBase_X,SpineBase_Y,SpineBase_Z,HipLeft_X,HipLeft_Y,HipLef
         ('{"frames": [{"joints": {"Head": [1, 2]}}]}', r"frames\[0\]\.joints\.Head"),
         ('{"frames": [', "invalid JSON"),
         (f"{HEADER}\n33,1,2,3,1,2,3\n0,1,2,3,1,2,3\n", r":3: time column 'Time_ms' goes backwards"),
+        (
+            "Time_ms,SpineBase_X,SpineBase_Y,SpineBase_Z,SpineBase_tracked,HipLeft_X,HipLeft_Y,HipLeft_Z,HipLeft_tracked\n"
+            "0,1,2,3,2,1,2,3,2\n33,1,2,3,2,1,2,3,5\n66,1,2,3,7,1,2,3,2\n",
+            r":3: column 'HipLeft_tracked': tracking state must be 0, 1 or 2, got 5",
+        ),
     ],
 )
 def test_malformed_tables_name_file_and_line(tmp_path, text, match):

@@ -213,17 +213,17 @@ def _parse_wide(text: str, path) -> _Raw:
     tracking = None
     if states_present:
         states = table[:, len(coords) : len(coords) + len(states_present)]
+        bad = (states != 0) & (states != 1) & (states != 2)
+        if bad.any():  # the first column (in joint order) holding a bad state, at its first bad row
+            k = int(np.flatnonzero(bad.any(axis=0))[0])
+            r = int(np.flatnonzero(bad[:, k])[0])
+            raise MotionFormatError(
+                f"column {cells[states_present[k]]!r}: tracking state must be 0, 1 or 2, got {states[r, k]:g}",
+                path,
+                numbers[r],
+            )
         tracking = np.full((len(body), len(names)), TRACKED, dtype=np.int8)
-        for k, (j, c) in enumerate((j, c) for j, c in enumerate(state_cols) if c is not None):
-            bad = ~np.isin(states[:, k], (0, 1, 2))
-            if bad.any():
-                r = int(np.flatnonzero(bad)[0])
-                raise MotionFormatError(
-                    f"column {cells[c]!r}: tracking state must be 0, 1 or 2, got {states[r, k]:g}",
-                    path,
-                    numbers[r],
-                )
-            tracking[:, j] = states[:, k].astype(np.int8)
+        tracking[:, [j for j, c in enumerate(state_cols) if c is not None]] = states.astype(np.int8)
     times = None
     meta: dict = {"line_numbers": (numbers[0], numbers[-1])}
     offset = len(coords) + len(states_present)
