@@ -37,7 +37,6 @@ from dataclasses import dataclass
 from typing import Protocol
 
 import numpy as np
-from scipy.stats import circmean
 
 from motion.cycles import TOE_OFF
 from motion.errors import NotEnoughDataError
@@ -173,14 +172,27 @@ def mean_descriptor(per_cycle: np.ndarray) -> np.ndarray:
     """Mean over cycles (axis 0), with the circular mean for the phase columns, wrapped to (−π, π]."""
     per_cycle = np.atleast_2d(per_cycle)
     out = per_cycle.mean(axis=0)
-    out[PHASE_COLUMNS] = wrap_angle(circmean(per_cycle[:, PHASE_COLUMNS], high=np.pi, low=-np.pi, axis=0))
+    out[PHASE_COLUMNS] = wrap_angle(circular_mean(per_cycle[:, PHASE_COLUMNS], axis=0))
     return out
 
 
 def mean_fit(fits: np.ndarray) -> np.ndarray:
     """Mean (A, φ, c) of per-cycle fits (n, 3): arithmetic for A and c, circular for φ."""
     fits = np.atleast_2d(fits)
-    return np.array([fits[:, 0].mean(), wrap_angle(circmean(fits[:, 1], high=np.pi, low=-np.pi)), fits[:, 2].mean()])
+    return np.array([fits[:, 0].mean(), wrap_angle(circular_mean(fits[:, 1])), fits[:, 2].mean()])
+
+
+def circular_mean(angles: np.ndarray, axis: int | None = None) -> np.ndarray:
+    """Circular mean of angles (radians) along ``axis`` (None: all), in [−π, π): the numbers
+    ``scipy.stats.circmean(angles, high=π, low=−π, axis=axis)`` gives, by the same operations (the axis
+    moved last and contiguous, so the sums add in the same order), without the NaN-policy wrapper that
+    costs about a millisecond a call (a query's descriptor takes one)."""
+    angles = np.asarray(angles, dtype=np.float64)
+    if angles.size == 0:
+        return np.mean(angles, axis=axis)
+    angles = np.ascontiguousarray(angles.ravel() if axis is None else np.moveaxis(angles, axis, -1))
+    mean = np.arctan2(np.sin(angles).sum(axis=-1), np.cos(angles).sum(axis=-1))
+    return (mean + np.pi) % (2 * np.pi) - np.pi
 
 
 def wrap_angle(angle: np.ndarray | float) -> np.ndarray:
@@ -231,12 +243,15 @@ def sample_cycles(motion: Motion, *, cycles: Sequence[CycleLike] | None = None,
     at = starts[:, None] + phase[None, :] * (ends - starts)[:, None]            # (cycles, S) frame times
     hip_line = _lerp(pos[:, sk.index("left_hip")] - pos[:, sk.index("right_hip")], starts)
     forward = _cycle_forward(_lerp(root, ends) - _lerp(root, starts), hip_line)
+    # every per-frame series sampled at once: the segment vectors, the hand distance and the root speed
+    vectors = [pos[:, sk.index(distal)] - pos[:, sk.index(proximal)] for proximal, distal in segments.values()]
+    sampled = _lerp(np.column_stack([*vectors, hands, speed]), at)                # (cycles, S, 3 × segments + 2)
     angles = {}
-    for name, (proximal, distal) in segments.items():
-        v = _lerp(pos[:, sk.index(distal)] - pos[:, sk.index(proximal)], at)    # (cycles, S, 3)
+    for i, name in enumerate(segments):
+        v = np.ascontiguousarray(sampled[..., 3 * i : 3 * i + 3])                 # (cycles, S, 3)
         along = np.einsum("csk,ck->cs", v, forward)
         angles[name] = np.unwrap(np.arctan2(-(v @ _UP), along), axis=1)
-    return CycleSamples(angles=angles, hand_distance=_lerp(hands, at), root_speed=_lerp(speed, at), phase=phase,
+    return CycleSamples(angles=angles, hand_distance=sampled[..., -2], root_speed=sampled[..., -1], phase=phase,
                         durations=(ends - starts) / motion.fps, forward=forward, cycles=cycles)
 
 

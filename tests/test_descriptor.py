@@ -15,6 +15,7 @@ from analysis.descriptor import (
     PHASE_COLUMNS,
     DescriptorError,
     SimpleCycle,
+    circular_mean,
     describe,
     describe_cycles,
     describe_on_left_clock,
@@ -167,6 +168,18 @@ def test_phase_mean_is_circular():
     per_cycle = np.zeros((2, 24))
     per_cycle[:, 1] = [np.pi - 0.1, -np.pi + 0.1]
     assert abs(mean_descriptor(per_cycle)[1]) == pytest.approx(np.pi, abs=1e-9)
+
+
+def test_circular_mean_is_scipys_circmean():
+    from scipy.stats import circmean
+
+    rng = np.random.default_rng(5)
+    angles = rng.uniform(-np.pi, np.pi, (40, 4))
+    angles[:, 1] = [np.pi] * 20 + [-np.pi] * 20                    # both ends of the circle
+    angles[3, 2] = np.nan                                          # propagates
+    for axis in (0, 1, None):
+        np.testing.assert_array_equal(circular_mean(angles, axis=axis),
+                                      circmean(angles, high=np.pi, low=-np.pi, axis=axis))
 
 
 def test_no_cycle_is_a_clear_error():
