@@ -256,12 +256,9 @@ def _directions(motion: Motion, velocity: np.ndarray, speed: np.ndarray, pelvis:
     return np.where(moving[:, None], from_velocity, facing)
 
 
-def _peaks(signal: np.ndarray, valid: np.ndarray, fps: float) -> np.ndarray:
-    """Sub-frame positions of the maxima of ``signal`` that stand out as steps (valid frames only)."""
-    if valid.sum() < 3:
-        return np.empty(0)
-    high, low = np.percentile(signal[valid], [95, 5])
-    spread = high - low
+def _peaks(signal: np.ndarray, valid: np.ndarray, fps: float, spread: float) -> np.ndarray:
+    """Sub-frame positions of the maxima of ``signal`` that stand out as steps (valid frames only; ``spread``:
+    the signal's 5–95 % range over them)."""
     prominence = max(MIN_PROMINENCE_M, PROMINENCE_SHARE * spread)
     index = find_peaks(signal, prominence=prominence, distance=max(1, int(0.5 * MIN_CYCLE_S * fps)))
     index = index[(index > 0) & (index < len(signal) - 1)]
@@ -276,8 +273,13 @@ def _peaks(signal: np.ndarray, valid: np.ndarray, fps: float) -> np.ndarray:
 def _events_from(signals: _Signals) -> list[GaitEvent]:
     events = []
     for foot in FEET:
-        for kind, frames in ((HEEL_STRIKE, _peaks(signals.heel[foot], signals.valid[foot], signals.fps)),
-                             (TOE_OFF, _peaks(-signals.toe[foot], signals.valid[foot], signals.fps))):
+        valid = signals.valid[foot]
+        if valid.sum() < 3:
+            continue
+        series = {HEEL_STRIKE: signals.heel[foot], TOE_OFF: -signals.toe[foot]}
+        high, low = np.percentile(np.stack(list(series.values()))[:, valid], [95, 5], axis=1)  # one call, both
+        for (kind, signal), spread in zip(series.items(), high - low, strict=True):
+            frames = _peaks(signal, valid, signals.fps, spread)
             events.extend(GaitEvent(foot, kind, float(f), float(f / signals.fps)) for f in frames)
     return sorted(events, key=lambda e: e.frame)
 

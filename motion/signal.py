@@ -73,7 +73,7 @@ def _filter(x: np.ndarray, b: np.ndarray, a: np.ndarray, state: np.ndarray) -> n
     n = len(x)
     g0, g1 = _free_responses(a, n)
     # after an impulse the state is (b1 - a1 b0, b2 - a2 b0); the later outputs are its free response
-    impulse = np.r_[b[0], (b[1] - a[1] * b[0]) * g0[:-1] + (b[2] - a[2] * b[0]) * g1[:-1]]
+    impulse = np.concatenate([b[:1], (b[1] - a[1] * b[0]) * g0[:-1] + (b[2] - a[2] * b[0]) * g1[:-1]])
     size = 1 << (n + len(impulse) - 1).bit_length()
     shape = (-1,) + (1,) * (x.ndim - 1)
     forced = np.fft.irfft(np.fft.rfft(x, size, axis=0) * np.fft.rfft(impulse, size).reshape(shape), size, axis=0)[:n]
@@ -108,8 +108,8 @@ def find_peaks(x: np.ndarray, *, prominence: float, distance: float) -> np.ndarr
     if len(x) < 3:
         return np.empty(0, dtype=np.intp)
     # runs of equal values; a run is a peak when both neighbouring runs are lower and it touches no edge
-    starts = np.flatnonzero(np.r_[True, x[1:] != x[:-1]])
-    ends = np.r_[starts[1:] - 1, len(x) - 1]
+    starts = np.concatenate([[0], np.flatnonzero(x[1:] != x[:-1]) + 1])  # (np.r_ costs more than the search)
+    ends = np.append(starts[1:] - 1, len(x) - 1)
     value = x[starts]
     inner = np.arange(1, len(starts) - 1)
     is_peak = (value[inner - 1] < value[inner]) & (value[inner + 1] < value[inner])
@@ -125,6 +125,8 @@ def _keep_by_distance(peaks: np.ndarray, priority: np.ndarray, distance: int) ->
     """Mask of the peaks kept when, from the highest down, each removes its lower neighbours nearer than
     ``distance`` (scipy's ``_select_by_peak_distance``; the same argsort, so ties break the same way)."""
     keep = np.ones(len(peaks), dtype=bool)
+    if np.diff(peaks).min() >= distance:  # (peaks ascending) none is near another
+        return keep
     for j in np.argsort(priority)[::-1]:
         if keep[j]:
             near = np.abs(peaks - peaks[j]) < distance
@@ -135,16 +137,17 @@ def _keep_by_distance(peaks: np.ndarray, priority: np.ndarray, distance: int) ->
 
 def peak_prominences(x: np.ndarray, peaks: np.ndarray) -> np.ndarray:
     """Prominence of each peak: its height above the higher of the lowest points on either side before the
-    signal rises above the peak (or ends), as ``scipy.signal.peak_prominences`` without a window."""
-    prominences = np.empty(len(peaks))
-    for k, peak in enumerate(peaks):
-        height = x[peak]
-        higher_left = np.flatnonzero(~(x[:peak] <= height))
-        higher_right = np.flatnonzero(~(x[peak + 1:] <= height))
-        left = higher_left[-1] + 1 if len(higher_left) else 0
-        right = peak + higher_right[0] if len(higher_right) else len(x) - 1
-        prominences[k] = height - max(x[left:peak + 1].min(), x[peak:right + 1].min())
-    return prominences
+    signal rises above the peak (or ends), as ``scipy.signal.peak_prominences`` without a window. All peaks
+    at once on a (peaks, samples) grid: a walk's signal has a few dozen peaks over a few hundred samples."""
+    frames = np.arange(len(x))
+    height = x[peaks][:, None]
+    higher = ~(x[None, :] <= height)                      # above the peak (NaN counts as above, as in scipy)
+    at = peaks[:, None]
+    left = np.where(higher & (frames < at), frames, -1).max(axis=1)[:, None] + 1
+    right = np.where(higher & (frames > at), frames, len(x)).min(axis=1)[:, None] - 1
+    left_min = np.where((frames >= left) & (frames <= at), x, np.inf).min(axis=1)
+    right_min = np.where((frames >= at) & (frames <= right), x, np.inf).min(axis=1)
+    return height[:, 0] - np.maximum(left_min, right_min)
 
 
 def moving_average(values: np.ndarray, size: int) -> np.ndarray:
