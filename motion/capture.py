@@ -48,7 +48,7 @@ from .filters import column_runs, fill_gaps, gap_frames, true_runs
 from .frames import WALKING_SPEED, body_facing, to_walker_frame
 from .motion import INFERRED, NOT_TRACKED, TRACKED, Motion
 from .names import CANONICAL_JOINTS, canonical_name, normalize
-from .signal import nanmedian
+from .signal import all_last, nanmedian, norm_last
 from .skeleton import Skeleton
 
 
@@ -276,7 +276,7 @@ def _median_offsets(positions: np.ndarray, parents: np.ndarray, tracking: np.nda
     joint at once: the valid frames' vectors are kept, the others set NaN, and one sort takes the medians."""
     bones = positions.copy()
     bones[:, 1:] -= positions[:, parents[1:]]
-    ok = np.isfinite(bones).all(axis=2)
+    ok = all_last(np.isfinite(bones))
     if tracking is not None:
         tracked = ok & (tracking == TRACKED)
         tracked[:, 1:] &= tracking[:, parents[1:]] == TRACKED
@@ -364,20 +364,20 @@ def detect_leg_dropout(motion: Motion, sensor: str | None, *, max_inferred_s: fl
     leg_pos = pos[:, legs]
     if spec is not None and motion.meta.get("space", "camera") == "camera":
         bad[:, legs] |= spec.outside_view(leg_pos)
-    bad[:, legs] |= ~np.isfinite(leg_pos).all(axis=2)          # missing (NaN) is not tracked either
+    bad[:, legs] |= ~all_last(np.isfinite(leg_pos))            # missing (NaN) is not tracked either
     if motion.tracking is not None:
         bad[:, legs] |= motion.tracking[:, legs] == NOT_TRACKED
         column, start, stop = column_runs(motion.tracking[:, legs] == INFERRED)
         long = stop - start > max_inferred_s * motion.fps
         for k, a, b in zip(column[long], start[long], stop[long], strict=True):
             bad[a:b, legs[k]] = True
-    same = (np.abs(np.diff(leg_pos, axis=0)) < 1e-7).all(axis=2)  # frame f+1 equals frame f
+    same = all_last(np.abs(np.diff(leg_pos, axis=0)) < 1e-7)    # frame f+1 equals frame f
     triple = same[1:] & same[:-1]  # frames f, f+1, f+2 identical
     frozen = np.zeros(leg_pos.shape[:2], bool)
     for shift in range(3):
         frozen[shift : shift + len(triple)] |= triple
     bad[:, legs] |= frozen
-    length = np.linalg.norm(leg_pos - pos[:, sk.parents[legs]], axis=2)
+    length = norm_last(leg_pos - pos[:, sk.parents[legs]])
     median = nanmedian(length, axis=0)
     usable = np.isfinite(median) & (median > 0)
     with np.errstate(invalid="ignore", divide="ignore"):
@@ -449,7 +449,7 @@ def to_metres(raw: RawCapture) -> RawCapture:
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", RuntimeWarning)
         centre = np.nanmean(raw.positions, axis=1, keepdims=True)
-        size = np.nanmedian(np.linalg.norm(raw.positions - centre, axis=2))
+        size = np.nanmedian(norm_last(raw.positions - centre))
     if not np.isfinite(size) or size < 3:
         return raw
     unit, factor = ("cm", 0.01) if size < 150 else ("mm", 0.001)
@@ -460,7 +460,7 @@ def to_metres(raw: RawCapture) -> RawCapture:
 
 def mark_zero_joints(raw: RawCapture) -> RawCapture:
     """All-zero joints (how Kinect writes an untracked joint) become NaN and not tracked."""
-    zero = (raw.positions == 0).all(axis=2)
+    zero = all_last(raw.positions == 0)
     if not zero.any():
         return raw
     positions = raw.positions.copy()
@@ -476,7 +476,7 @@ def mark_zero_joints(raw: RawCapture) -> RawCapture:
 
 def drop_never_tracked(raw: RawCapture) -> RawCapture:
     """Joints without one valid position are dropped; a recording without any valid joint is an error."""
-    valid = np.isfinite(raw.positions).all(axis=2).any(axis=0)
+    valid = all_last(np.isfinite(raw.positions)).any(axis=0)
     if not valid.any():
         raise MotionFormatError("no joint has a valid position in any frame", raw.source)
     if valid.all():

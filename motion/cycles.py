@@ -29,7 +29,7 @@ import numpy as np
 from .errors import GaitwebError, MissingJointsError, NotEnoughDataError
 from .filters import gap_frames
 from .motion import NOT_TRACKED, Motion
-from .signal import butter2_lowpass_filtfilt, find_peaks, moving_average
+from .signal import all_last, butter2_lowpass_filtfilt, find_peaks, moving_average
 
 HEEL_STRIKE, TOE_OFF = "heel_strike", "toe_off"
 FEET = ("left", "right")
@@ -154,7 +154,7 @@ def _joint_index(motion: Motion, foot: str) -> tuple[int, int]:
 def _usable(motion: Motion, joints: list[int]) -> np.ndarray:
     """(F,) frames where all ``joints`` have finite positions and are not marked untracked."""
     pos = motion.world_positions()[:, joints]
-    ok = np.isfinite(pos).all(axis=(1, 2))
+    ok = all_last(np.isfinite(pos)).all(axis=1)
     if motion.tracking is not None:
         ok &= (motion.tracking[:, joints] != NOT_TRACKED).all(axis=1)
     return ok

@@ -13,6 +13,7 @@ import numpy as np
 from .errors import GaitwebError
 from .motion import INFERRED, NOT_TRACKED, Motion
 from .quaternions import align_hemispheres
+from .signal import any_last
 
 
 def _record(motion: Motion, entry: str) -> dict:
@@ -240,7 +241,7 @@ def fill_gaps(motion: Motion, max_gap_s: float = 0.2) -> Motion:
     meta = _record(motion, f"fill_gaps {max_gap_s:g} s")
     names = motion.skeleton.names
     if motion.positions is not None:
-        missing = np.isnan(motion.positions).any(axis=2)
+        missing = any_last(np.isnan(motion.positions))
         if motion.tracking is not None:
             missing |= motion.tracking == NOT_TRACKED
         positions, filled, left = _fill_array(motion.positions, missing, max_frames, motion.fps, names)
@@ -252,10 +253,10 @@ def fill_gaps(motion: Motion, max_gap_s: float = 0.2) -> Motion:
     else:
         root = motion.root_positions[:, None]
         root, filled_root, left_root = _fill_array(
-            root, np.isnan(root).any(axis=2), max_frames, motion.fps, ["root position"]
+            root, any_last(np.isnan(root)), max_frames, motion.fps, ["root position"]
         )
         quats = align_hemispheres(motion.rotations)
-        quats, filled, left = _fill_array(quats, np.isnan(quats).any(axis=2), max_frames, motion.fps, names)
+        quats, filled, left = _fill_array(quats, any_last(np.isnan(quats)), max_frames, motion.fps, names)
         quats /= np.linalg.norm(quats, axis=-1, keepdims=True)
         filled, left = filled + filled_root, left + left_root
         result = motion.copy(root_positions=root[:, 0], rotations=quats, meta=meta)

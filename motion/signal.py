@@ -13,6 +13,9 @@ against scipy on random and real signals; everything else in the project keeps u
   initial state, by FFT, so no per-sample Python loop runs.
 - :func:`find_peaks` = ``scipy.signal.find_peaks(x, prominence=p, distance=d)[0]``.
 - :func:`moving_average` = ``scipy.ndimage.uniform_filter1d(x, size, axis=0, mode="nearest")``.
+- :func:`all_last`, :func:`any_last`, :func:`norm_last` = ``x.all(axis=-1)``, ``x.any(axis=-1)``,
+  ``np.linalg.norm(x, axis=-1)`` for a short last axis (xyz, a quaternion) by element-wise operations:
+  numpy's reductions over a last axis of 3 cost about 100 µs on a capture's (frames, joints, 3), these 15.
 - :func:`nanmedian` = ``numpy.nanmedian(x, axis)`` by one sort (numpy's own goes through masked arrays
   below 600 samples per lane, about ten times slower on the cleaning's small per-joint columns).
 """
@@ -172,3 +175,27 @@ def nanmedian(values: np.ndarray, axis: int = 0) -> np.ndarray:
     low = np.take_along_axis(ordered, np.maximum((count - 1) // 2, 0), axis=axis)
     high = np.take_along_axis(ordered, np.minimum(count // 2, ordered.shape[axis] - 1), axis=axis)
     return np.squeeze(np.where(count > 0, (low + high) / 2, np.nan), axis=axis)
+
+
+def all_last(mask: np.ndarray) -> np.ndarray:
+    """``mask.all(axis=-1)`` by element-wise ands over the (short) last axis."""
+    out = mask[..., 0].copy()
+    for k in range(1, mask.shape[-1]):
+        out &= mask[..., k]
+    return out
+
+
+def any_last(mask: np.ndarray) -> np.ndarray:
+    """``mask.any(axis=-1)`` by element-wise ors over the (short) last axis."""
+    out = mask[..., 0].copy()
+    for k in range(1, mask.shape[-1]):
+        out |= mask[..., k]
+    return out
+
+
+def norm_last(vectors: np.ndarray) -> np.ndarray:
+    """``np.linalg.norm(vectors, axis=-1)``: the squares summed in numpy's order (first to last), then the root."""
+    total = vectors[..., 0] * vectors[..., 0]
+    for k in range(1, vectors.shape[-1]):
+        total = total + vectors[..., k] * vectors[..., k]
+    return np.sqrt(total)

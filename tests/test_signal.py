@@ -77,6 +77,17 @@ def test_nanmedian_equals_numpy_with_gaps_ties_and_all_nan_lanes(shape: tuple[in
         np.testing.assert_array_equal(signal.nanmedian(values, axis=axis), expected)
 
 
+@pytest.mark.parametrize("width", [1, 3, 4])
+def test_last_axis_reductions_equal_numpys(width: int) -> None:
+    values = RNG.normal(size=(181, 25, width)) * 10.0 ** RNG.integers(-6, 6, (181, 25, width))
+    values[RNG.random(values.shape) < 0.05] = np.nan
+    np.testing.assert_array_equal(signal.norm_last(values), np.linalg.norm(values, axis=-1))
+    np.testing.assert_array_equal(signal.norm_last(values[:, ::3]), np.linalg.norm(values[:, ::3], axis=-1))
+    finite = np.isfinite(values)
+    np.testing.assert_array_equal(signal.all_last(finite), finite.all(axis=-1))
+    np.testing.assert_array_equal(signal.any_last(~finite), (~finite).any(axis=-1))
+
+
 @pytest.mark.parametrize("order", ["ZYX", "ZXY", "YXZ", "XYZ", "zyx", "ZXZ", "Z", "XY"])
 def test_quat_from_euler_equals_rotation_from_euler(order: str) -> None:
     angles = RNG.uniform(-400, 400, size=(200, len(order)))
