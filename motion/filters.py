@@ -33,14 +33,25 @@ def _interpolate_nans(columns: np.ndarray) -> np.ndarray:
     return out
 
 
-def _lowpass_columns(columns: np.ndarray, sos: np.ndarray) -> np.ndarray:
-    """Zero-phase filtering of (F, K) along frames; NaNs are bridged for the filter and put back."""
-    from scipy.signal import sosfiltfilt  # see lowpass
+def _lowpass_columns(columns: np.ndarray, order: int, wn: float) -> np.ndarray:
+    """Zero-phase filtering of (F, K) along frames; NaNs are bridged for the filter and put back.
 
+    ``sosfiltfilt(sos, x, axis=0, padlen=...)`` step by step (odd extension, forward and backward ``sosfilt``
+    from the steady state scaled to the first sample), with the design and its steady state taken from
+    the per-(order, wn) cache: scipy would solve for the steady state again on every call."""
+    from scipy.signal import sosfilt  # see lowpass
+
+    sos = butter_lowpass_sos(order, wn)
+    zi = _butter_lowpass_zi(int(order), float(wn))[:, :, None]          # (sections, 2, 1): over the columns
     nan = np.isnan(columns)
     default_padlen = 3 * (2 * len(sos) + 1 - min((sos[:, 2] == 0).sum(), (sos[:, 5] == 0).sum()))
     padlen = min(default_padlen, len(columns) - 1)
-    filtered = sosfiltfilt(sos, _interpolate_nans(columns), axis=0, padlen=padlen)
+    x = _interpolate_nans(columns)
+    if padlen > 0:
+        x = np.concatenate([2 * x[:1] - x[padlen:0:-1], x, 2 * x[-1:] - x[-2:-padlen - 2:-1]])
+    forward, _ = sosfilt(sos, x, axis=0, zi=zi * x[:1])
+    backward, _ = sosfilt(sos, forward[::-1], axis=0, zi=zi * forward[-1:])
+    filtered = backward[::-1][padlen:len(backward) - padlen]
     filtered[nan] = np.nan
     return filtered
 
@@ -50,6 +61,16 @@ def butter_lowpass_sos(order: int, wn: float) -> np.ndarray:
     per (order, wn): the design costs more than filtering a clip, and a query's capture is filtered
     several times at the same few cutoffs. A fresh copy each call (scipy's ``sosfilt`` wants it writable)."""
     return _butter_lowpass_sos(int(order), float(wn)).copy()
+
+
+@lru_cache(maxsize=64)
+def _butter_lowpass_zi(order: int, wn: float) -> np.ndarray:
+    """Each section's state after a unit step (``scipy.signal.sosfilt_zi``) of the cached design."""
+    from scipy.signal import sosfilt_zi
+
+    zi = sosfilt_zi(_butter_lowpass_sos(order, wn))
+    zi.flags.writeable = False
+    return zi
 
 
 @lru_cache(maxsize=64)
@@ -80,19 +101,19 @@ def lowpass(motion: Motion, cutoff_hz: float = 6.0, order: int = 4) -> Motion:
         result = motion.copy()
         result.warnings.append(f"low-pass skipped: {motion.n_frames} frames are too few to filter")
         return result
-    sos = butter_lowpass_sos(order, 2 * cutoff_hz / motion.fps)  # the normalization scipy's ``fs=`` makes
+    wn = 2 * cutoff_hz / motion.fps  # the normalization scipy's ``fs=`` makes
     meta = _record(motion, f"lowpass {cutoff_hz:g} Hz order {order}")
     F = motion.n_frames
     if motion.positions is not None:
-        pos = _lowpass_columns(motion.positions.reshape(F, -1), sos).reshape(motion.positions.shape)
+        pos = _lowpass_columns(motion.positions.reshape(F, -1), order, wn).reshape(motion.positions.shape)
         return motion.copy(positions=pos, meta=meta)
     quats = align_hemispheres(motion.rotations)
-    quats = _lowpass_columns(quats.reshape(F, -1), sos).reshape(quats.shape)
+    quats = _lowpass_columns(quats.reshape(F, -1), order, wn).reshape(quats.shape)
     quats /= np.linalg.norm(quats, axis=-1, keepdims=True)
-    root = _lowpass_columns(motion.root_positions, sos)
+    root = _lowpass_columns(motion.root_positions, order, wn)
     local = None
     if motion.local_translations is not None:
-        local = _lowpass_columns(motion.local_translations.reshape(F, -1), sos).reshape(
+        local = _lowpass_columns(motion.local_translations.reshape(F, -1), order, wn).reshape(
             motion.local_translations.shape
         )
     return motion.copy(rotations=quats, root_positions=root, local_translations=local, meta=meta)

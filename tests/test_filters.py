@@ -40,6 +40,18 @@ def test_lowpass_reduces_noise_on_a_sinusoid():
     assert not np.shares_memory(filtered.positions, m.positions)
 
 
+@pytest.mark.parametrize("frames", [3, 10, 28, 181])
+@pytest.mark.parametrize("order", [2, 4])
+def test_lowpass_is_scipys_sosfiltfilt(frames: int, order: int):
+    from scipy.signal import butter, sosfiltfilt
+
+    m = chain(frames, seed=frames)
+    sos = butter(order, 6.0, btype="low", fs=30.0, output="sos")
+    padlen = min(3 * (2 * len(sos) + 1 - min((sos[:, 2] == 0).sum(), (sos[:, 5] == 0).sum())), frames - 1)
+    expected = sosfiltfilt(sos, m.positions.reshape(frames, -1), axis=0, padlen=padlen).reshape(m.positions.shape)
+    np.testing.assert_array_equal(lowpass(m, cutoff_hz=6.0, order=order).positions, expected)
+
+
 def test_lowpass_handles_clips_shorter_than_the_padding():
     short = chain(10)
     out = lowpass(short)
