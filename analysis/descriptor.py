@@ -246,11 +246,9 @@ def sample_cycles(motion: Motion, *, cycles: Sequence[CycleLike] | None = None,
     # every per-frame series sampled at once: the segment vectors, the hand distance and the root speed
     vectors = [pos[:, sk.index(distal)] - pos[:, sk.index(proximal)] for proximal, distal in segments.values()]
     sampled = _lerp(np.column_stack([*vectors, hands, speed]), at)                # (cycles, S, 3 × segments + 2)
-    angles = {}
-    for i, name in enumerate(segments):
-        v = np.ascontiguousarray(sampled[..., 3 * i : 3 * i + 3])                 # (cycles, S, 3)
-        along = np.einsum("csk,ck->cs", v, forward)
-        angles[name] = np.unwrap(np.arctan2(-(v @ _UP), along), axis=1)
+    v = sampled[..., :-2].reshape(*at.shape, len(segments), 3)                 # (cycles, S, segments, 3)
+    unwrapped = np.unwrap(np.arctan2(-(v @ _UP), np.einsum("cspk,ck->csp", v, forward)), axis=1)
+    angles = {name: np.ascontiguousarray(unwrapped[..., i]) for i, name in enumerate(segments)}
     return CycleSamples(angles=angles, hand_distance=sampled[..., -2], root_speed=sampled[..., -1], phase=phase,
                         durations=(ends - starts) / motion.fps, forward=forward, cycles=cycles)
 
