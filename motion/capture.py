@@ -44,10 +44,11 @@ from scipy.interpolate import interp1d
 from scipy.ndimage import uniform_filter1d
 
 from .errors import GaitwebError, MotionFormatError
-from .filters import fill_gaps, gap_frames, true_runs
+from .filters import column_runs, fill_gaps, gap_frames, true_runs
 from .frames import WALKING_SPEED, body_facing, to_walker_frame
 from .motion import INFERRED, NOT_TRACKED, TRACKED, Motion
 from .names import CANONICAL_JOINTS, canonical_name, normalize
+from .signal import all_last, nanmedian, norm_last
 from .skeleton import Skeleton
 
 
@@ -231,14 +232,13 @@ def _role(name: str) -> str | None:
 def _hierarchy(names: list[str]) -> tuple[list[str], np.ndarray]:
     """Joint order (parents first, independent of the file's column order) and parent indices."""
     roles = {n: _role(n) for n in names}
+    order_key = {c: i for i, c in enumerate(CANONICAL_JOINTS)}
+    keys = {n: (order_key.get(roles[n] or "", len(order_key)), normalize(n)) for n in names}  # once per name
     by_role: dict[str, str] = {}
-    for n in sorted(names, key=normalize):
+    for n in sorted(names, key=lambda n: keys[n][1]):
         if roles[n] and roles[n] not in by_role:
             by_role[roles[n]] = n
-    order_key = {c: i for i, c in enumerate(CANONICAL_JOINTS)}
-
-    def sort_key(n: str) -> tuple[int, str]:
-        return (order_key.get(roles[n] or "", len(order_key)), normalize(n))
+    sort_key = keys.__getitem__
 
     root = by_role.get("pelvis") or min(names, key=sort_key)
     parent_of: dict[str, str] = {}
@@ -272,20 +272,18 @@ def _hierarchy(names: list[str]) -> tuple[list[str], np.ndarray]:
 
 def _median_offsets(positions: np.ndarray, parents: np.ndarray, tracking: np.ndarray | None) -> np.ndarray:
     """Rest offsets: median parent→child vectors over frames where both joints are valid (and tracked,
-    when states are known)."""
-    offsets = np.zeros((positions.shape[1], 3))
-    root = positions[:, 0][np.isfinite(positions[:, 0]).all(axis=1)]
-    if len(root):
-        offsets[0] = np.median(root, axis=0)
-    for j in range(1, positions.shape[1]):
-        bone = positions[:, j] - positions[:, parents[j]]
-        ok = np.isfinite(bone).all(axis=1)
-        if tracking is not None:
-            tracked = ok & (tracking[:, j] == TRACKED) & (tracking[:, parents[j]] == TRACKED)
-            ok = tracked if tracked.sum() >= 3 else ok
-        if ok.any():
-            offsets[j] = np.median(bone[ok], axis=0)
-    return offsets
+    when states are known and at least 3 such frames exist); the root's is its median position. Every
+    joint at once: the valid frames' vectors are kept, the others set NaN, and one sort takes the medians."""
+    bones = positions.copy()
+    bones[:, 1:] -= positions[:, parents[1:]]
+    ok = all_last(np.isfinite(bones))
+    if tracking is not None:
+        tracked = ok & (tracking == TRACKED)
+        tracked[:, 1:] &= tracking[:, parents[1:]] == TRACKED
+        use = tracked.sum(axis=0) >= 3
+        use[0] = False
+        ok[:, use] = tracked[:, use]
+    return np.nan_to_num(nanmedian(np.where(ok[..., None], bones, np.nan), axis=0), nan=0.0)
 
 
 # ----------------------------------------------------------------------------- detectors
@@ -319,11 +317,9 @@ def detect_body_switches(motion: Motion, *, max_body_speed: float = THRESHOLDS.m
     window = max(3, int(round(0.5 * motion.fps)))
     if torso is not None and len(torso) >= 2 * window:
         padded = np.concatenate([np.full(window, np.nan), torso, np.full(window, np.nan)])
-        windows = sliding_window_view(padded, window)
-        with warnings.catch_warnings(), np.errstate(all="ignore"):
-            warnings.simplefilter("ignore", RuntimeWarning)  # all-NaN windows give NaN, handled below
-            before = np.nanmedian(windows[: len(torso)], axis=1)
-            after = np.nanmedian(windows[window : window + len(torso)], axis=1)
+        medians = nanmedian(sliding_window_view(padded, window), axis=1)  # all-NaN windows: NaN, handled below
+        before, after = medians[: len(torso)], medians[window : window + len(torso)]
+        with np.errstate(all="ignore"):
             ratio = np.nan_to_num(np.abs(np.log(after / before)))
         ratio[:window] = 0.0
         ratio[len(ratio) - window :] = 0.0
@@ -368,24 +364,24 @@ def detect_leg_dropout(motion: Motion, sensor: str | None, *, max_inferred_s: fl
     leg_pos = pos[:, legs]
     if spec is not None and motion.meta.get("space", "camera") == "camera":
         bad[:, legs] |= spec.outside_view(leg_pos)
-    bad[:, legs] |= ~np.isfinite(leg_pos).all(axis=2)          # missing (NaN) is not tracked either
+    bad[:, legs] |= ~all_last(np.isfinite(leg_pos))            # missing (NaN) is not tracked either
     if motion.tracking is not None:
         bad[:, legs] |= motion.tracking[:, legs] == NOT_TRACKED
-        longest = max_inferred_s * motion.fps
-        for j in legs:
-            for a, b in true_runs(motion.tracking[:, j] == INFERRED):
-                bad[a:b, j] |= b - a > longest
-    same = (np.abs(np.diff(leg_pos, axis=0)) < 1e-7).all(axis=2)  # frame f+1 equals frame f
+        column, start, stop = column_runs(motion.tracking[:, legs] == INFERRED)
+        long = stop - start > max_inferred_s * motion.fps
+        for k, a, b in zip(column[long], start[long], stop[long], strict=True):
+            bad[a:b, legs[k]] = True
+    same = all_last(np.abs(np.diff(leg_pos, axis=0)) < 1e-7)    # frame f+1 equals frame f
     triple = same[1:] & same[:-1]  # frames f, f+1, f+2 identical
     frozen = np.zeros(leg_pos.shape[:2], bool)
     for shift in range(3):
         frozen[shift : shift + len(triple)] |= triple
     bad[:, legs] |= frozen
-    for j in legs:
-        length = np.linalg.norm(pos[:, j] - pos[:, sk.parents[j]], axis=1)
-        median = np.nanmedian(length) if np.isfinite(length).any() else np.nan
-        if np.isfinite(median) and median > 0:
-            bad[:, j] |= np.abs(length / median - 1) > leg_bone_tolerance
+    length = norm_last(leg_pos - pos[:, sk.parents[legs]])
+    median = nanmedian(length, axis=0)
+    usable = np.isfinite(median) & (median > 0)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        bad[:, legs] |= usable & (np.abs(length / median - 1) > leg_bone_tolerance)
     return bad
 
 
@@ -453,7 +449,7 @@ def to_metres(raw: RawCapture) -> RawCapture:
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", RuntimeWarning)
         centre = np.nanmean(raw.positions, axis=1, keepdims=True)
-        size = np.nanmedian(np.linalg.norm(raw.positions - centre, axis=2))
+        size = np.nanmedian(norm_last(raw.positions - centre))
     if not np.isfinite(size) or size < 3:
         return raw
     unit, factor = ("cm", 0.01) if size < 150 else ("mm", 0.001)
@@ -464,7 +460,7 @@ def to_metres(raw: RawCapture) -> RawCapture:
 
 def mark_zero_joints(raw: RawCapture) -> RawCapture:
     """All-zero joints (how Kinect writes an untracked joint) become NaN and not tracked."""
-    zero = (raw.positions == 0).all(axis=2)
+    zero = all_last(raw.positions == 0)
     if not zero.any():
         return raw
     positions = raw.positions.copy()
@@ -480,7 +476,7 @@ def mark_zero_joints(raw: RawCapture) -> RawCapture:
 
 def drop_never_tracked(raw: RawCapture) -> RawCapture:
     """Joints without one valid position are dropped; a recording without any valid joint is an error."""
-    valid = np.isfinite(raw.positions).all(axis=2).any(axis=0)
+    valid = all_last(np.isfinite(raw.positions)).any(axis=0)
     if not valid.any():
         raise MotionFormatError("no joint has a valid position in any frame", raw.source)
     if valid.all():

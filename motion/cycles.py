@@ -29,7 +29,7 @@ import numpy as np
 from .errors import GaitwebError, MissingJointsError, NotEnoughDataError
 from .filters import gap_frames
 from .motion import NOT_TRACKED, Motion
-from .signal import butter2_lowpass_filtfilt, find_peaks, moving_average
+from .signal import all_last, butter2_lowpass_filtfilt, find_peaks, moving_average
 
 HEEL_STRIKE, TOE_OFF = "heel_strike", "toe_off"
 FEET = ("left", "right")
@@ -154,7 +154,7 @@ def _joint_index(motion: Motion, foot: str) -> tuple[int, int]:
 def _usable(motion: Motion, joints: list[int]) -> np.ndarray:
     """(F,) frames where all ``joints`` have finite positions and are not marked untracked."""
     pos = motion.world_positions()[:, joints]
-    ok = np.isfinite(pos).all(axis=(1, 2))
+    ok = all_last(np.isfinite(pos)).all(axis=1)
     if motion.tracking is not None:
         ok &= (motion.tracking[:, joints] != NOT_TRACKED).all(axis=1)
     return ok
@@ -217,10 +217,12 @@ def _signals(motion: Motion, cutoff_hz: float) -> _Signals:
                for foot, joints in feet.items()}
     direction = _directions(motion, velocity, speed, pelvis, bridged)
     heading = np.unwrap(np.arctan2(direction[:, 0], direction[:, 2]))
-    heel, toe = {}, {}
-    for foot in FEET:
-        heel[foot] = _smooth(np.einsum("fk,fk->f", bridged[foot]["ankle"] - pelvis, direction), fps, cutoff_hz)
-        toe[foot] = _smooth(np.einsum("fk,fk->f", bridged[foot]["toe"] - pelvis, direction), fps, cutoff_hz)
+    # the four foot signals (heel, toe of each foot) as the columns of one filter call
+    along = np.stack([np.einsum("fk,fk->f", bridged[foot][part] - pelvis, direction)
+                      for foot in FEET for part in ("ankle", "toe")], axis=1)
+    smooth = _smooth(along, fps, cutoff_hz)
+    heel = {foot: smooth[:, 2 * i] for i, foot in enumerate(FEET)}
+    toe = {foot: smooth[:, 2 * i + 1] for i, foot in enumerate(FEET)}
     valid = {foot: _short_gaps_bridged(v, max_gap) for foot, v in raw_valid.items()}
     return _Signals(fps=fps, valid=valid, heel=heel, toe=toe, heading=heading, pelvis=pelvis)
 
@@ -254,11 +256,9 @@ def _directions(motion: Motion, velocity: np.ndarray, speed: np.ndarray, pelvis:
     return np.where(moving[:, None], from_velocity, facing)
 
 
-def _peaks(signal: np.ndarray, valid: np.ndarray, fps: float) -> np.ndarray:
-    """Sub-frame positions of the maxima of ``signal`` that stand out as steps (valid frames only)."""
-    if valid.sum() < 3:
-        return np.empty(0)
-    spread = np.percentile(signal[valid], 95) - np.percentile(signal[valid], 5)
+def _peaks(signal: np.ndarray, valid: np.ndarray, fps: float, spread: float) -> np.ndarray:
+    """Sub-frame positions of the maxima of ``signal`` that stand out as steps (valid frames only; ``spread``:
+    the signal's 5–95 % range over them)."""
     prominence = max(MIN_PROMINENCE_M, PROMINENCE_SHARE * spread)
     index = find_peaks(signal, prominence=prominence, distance=max(1, int(0.5 * MIN_CYCLE_S * fps)))
     index = index[(index > 0) & (index < len(signal) - 1)]
@@ -273,8 +273,13 @@ def _peaks(signal: np.ndarray, valid: np.ndarray, fps: float) -> np.ndarray:
 def _events_from(signals: _Signals) -> list[GaitEvent]:
     events = []
     for foot in FEET:
-        for kind, frames in ((HEEL_STRIKE, _peaks(signals.heel[foot], signals.valid[foot], signals.fps)),
-                             (TOE_OFF, _peaks(-signals.toe[foot], signals.valid[foot], signals.fps))):
+        valid = signals.valid[foot]
+        if valid.sum() < 3:
+            continue
+        series = {HEEL_STRIKE: signals.heel[foot], TOE_OFF: -signals.toe[foot]}
+        high, low = np.percentile(np.stack(list(series.values()))[:, valid], [95, 5], axis=1)  # one call, both
+        for (kind, signal), spread in zip(series.items(), high - low, strict=True):
+            frames = _peaks(signal, valid, signals.fps, spread)
             events.extend(GaitEvent(foot, kind, float(f), float(f / signals.fps)) for f in frames)
     return sorted(events, key=lambda e: e.frame)
 

@@ -13,11 +13,17 @@ against scipy on random and real signals; everything else in the project keeps u
   initial state, by FFT, so no per-sample Python loop runs.
 - :func:`find_peaks` = ``scipy.signal.find_peaks(x, prominence=p, distance=d)[0]``.
 - :func:`moving_average` = ``scipy.ndimage.uniform_filter1d(x, size, axis=0, mode="nearest")``.
+- :func:`all_last`, :func:`any_last`, :func:`norm_last` = ``x.all(axis=-1)``, ``x.any(axis=-1)``,
+  ``np.linalg.norm(x, axis=-1)`` for a short last axis (xyz, a quaternion) by element-wise operations:
+  numpy's reductions over a last axis of 3 cost about 100 µs on a capture's (frames, joints, 3), these 15.
+- :func:`nanmedian` = ``numpy.nanmedian(x, axis)`` by one sort (numpy's own goes through masked arrays
+  below 600 samples per lane, about ten times slower on the cleaning's small per-joint columns).
 """
 
 from __future__ import annotations
 
 import math
+from functools import lru_cache
 
 import numpy as np
 
@@ -41,18 +47,26 @@ def butter2_coefficients(normalized_cutoff: float) -> tuple[np.ndarray, np.ndarr
 def _free_responses(a: np.ndarray, length: int) -> tuple[np.ndarray, np.ndarray]:
     """Outputs g0, g1 of the transposed direct-form II biquad with denominator ``a`` and no input, from the
     unit initial states (z0, z1) = (1, 0) and (0, 1); at most ``length`` samples, cut where they have decayed
-    below :data:`IMPULSE_TAIL` (both obey y[n] = -a1 y[n-1] - a2 y[n-2] from n = 2 on)."""
-    radius = math.sqrt(abs(a[2]))  # of the two poles; below 1 for every Butterworth design
-    length = min(length, int(math.ceil(math.log(IMPULSE_TAIL) / math.log(max(radius, 1e-3)))) + 8)
-    a1, a2 = float(a[1]), float(a[2])
+    below :data:`IMPULSE_TAIL` (read-only: shared between calls, see :func:`_decays`)."""
+    g0, g1 = _decays(float(a[1]), float(a[2]))
+    return g0[:length], g1[:length]
+
+
+@lru_cache(maxsize=32)
+def _decays(a1: float, a2: float) -> tuple[np.ndarray, np.ndarray]:
+    """The whole free responses of :func:`_free_responses` (both obey y[n] = -a1 y[n-1] - a2 y[n-2] from
+    n = 2 on), computed once per denominator: a query's capture is filtered at the same few cutoffs
+    several times, and the scalar recursion costs more than the FFT filtering itself."""
+    radius = math.sqrt(abs(a2))  # of the two poles; below 1 for every Butterworth design
+    length = int(math.ceil(math.log(IMPULSE_TAIL) / math.log(max(radius, 1e-3)))) + 8
     g0, g1 = np.zeros(length), np.zeros(length)
     g0[0], g1[0] = 1.0, 0.0
-    if length > 1:
-        g0[1], g1[1] = -a1, 1.0
+    g0[1], g1[1] = -a1, 1.0
     # a scalar recursion over the response's taps (about 90 for a 6 Hz cutoff at 60 fps), not over the signal
     for n in range(2, length):
         g0[n] = -a1 * g0[n - 1] - a2 * g0[n - 2]
         g1[n] = -a1 * g1[n - 1] - a2 * g1[n - 2]
+    g0.flags.writeable = g1.flags.writeable = False
     return g0, g1
 
 
@@ -62,7 +76,7 @@ def _filter(x: np.ndarray, b: np.ndarray, a: np.ndarray, state: np.ndarray) -> n
     n = len(x)
     g0, g1 = _free_responses(a, n)
     # after an impulse the state is (b1 - a1 b0, b2 - a2 b0); the later outputs are its free response
-    impulse = np.r_[b[0], (b[1] - a[1] * b[0]) * g0[:-1] + (b[2] - a[2] * b[0]) * g1[:-1]]
+    impulse = np.concatenate([b[:1], (b[1] - a[1] * b[0]) * g0[:-1] + (b[2] - a[2] * b[0]) * g1[:-1]])
     size = 1 << (n + len(impulse) - 1).bit_length()
     shape = (-1,) + (1,) * (x.ndim - 1)
     forced = np.fft.irfft(np.fft.rfft(x, size, axis=0) * np.fft.rfft(impulse, size).reshape(shape), size, axis=0)[:n]
@@ -97,8 +111,8 @@ def find_peaks(x: np.ndarray, *, prominence: float, distance: float) -> np.ndarr
     if len(x) < 3:
         return np.empty(0, dtype=np.intp)
     # runs of equal values; a run is a peak when both neighbouring runs are lower and it touches no edge
-    starts = np.flatnonzero(np.r_[True, x[1:] != x[:-1]])
-    ends = np.r_[starts[1:] - 1, len(x) - 1]
+    starts = np.concatenate([[0], np.flatnonzero(x[1:] != x[:-1]) + 1])  # (np.r_ costs more than the search)
+    ends = np.append(starts[1:] - 1, len(x) - 1)
     value = x[starts]
     inner = np.arange(1, len(starts) - 1)
     is_peak = (value[inner - 1] < value[inner]) & (value[inner + 1] < value[inner])
@@ -114,6 +128,8 @@ def _keep_by_distance(peaks: np.ndarray, priority: np.ndarray, distance: int) ->
     """Mask of the peaks kept when, from the highest down, each removes its lower neighbours nearer than
     ``distance`` (scipy's ``_select_by_peak_distance``; the same argsort, so ties break the same way)."""
     keep = np.ones(len(peaks), dtype=bool)
+    if np.diff(peaks).min() >= distance:  # (peaks ascending) none is near another
+        return keep
     for j in np.argsort(priority)[::-1]:
         if keep[j]:
             near = np.abs(peaks - peaks[j]) < distance
@@ -124,16 +140,17 @@ def _keep_by_distance(peaks: np.ndarray, priority: np.ndarray, distance: int) ->
 
 def peak_prominences(x: np.ndarray, peaks: np.ndarray) -> np.ndarray:
     """Prominence of each peak: its height above the higher of the lowest points on either side before the
-    signal rises above the peak (or ends), as ``scipy.signal.peak_prominences`` without a window."""
-    prominences = np.empty(len(peaks))
-    for k, peak in enumerate(peaks):
-        height = x[peak]
-        higher_left = np.flatnonzero(~(x[:peak] <= height))
-        higher_right = np.flatnonzero(~(x[peak + 1:] <= height))
-        left = higher_left[-1] + 1 if len(higher_left) else 0
-        right = peak + higher_right[0] if len(higher_right) else len(x) - 1
-        prominences[k] = height - max(x[left:peak + 1].min(), x[peak:right + 1].min())
-    return prominences
+    signal rises above the peak (or ends), as ``scipy.signal.peak_prominences`` without a window. All peaks
+    at once on a (peaks, samples) grid: a walk's signal has a few dozen peaks over a few hundred samples."""
+    frames = np.arange(len(x))
+    height = x[peaks][:, None]
+    higher = ~(x[None, :] <= height)                      # above the peak (NaN counts as above, as in scipy)
+    at = peaks[:, None]
+    left = np.where(higher & (frames < at), frames, -1).max(axis=1)[:, None] + 1
+    right = np.where(higher & (frames > at), frames, len(x)).min(axis=1)[:, None] - 1
+    left_min = np.where((frames >= left) & (frames <= at), x, np.inf).min(axis=1)
+    right_min = np.where((frames >= at) & (frames <= right), x, np.inf).min(axis=1)
+    return height[:, 0] - np.maximum(left_min, right_min)
 
 
 def moving_average(values: np.ndarray, size: int) -> np.ndarray:
@@ -145,3 +162,40 @@ def moving_average(values: np.ndarray, size: int) -> np.ndarray:
     sums = np.cumsum(padded, axis=0)
     sums = np.concatenate([np.zeros_like(sums[:1]), sums])
     return (sums[size:] - sums[:-size]) / size
+
+
+def nanmedian(values: np.ndarray, axis: int = 0) -> np.ndarray:
+    """Median along ``axis`` ignoring NaN, as ``np.nanmedian`` computes it (the middle value, or the mean of
+    the two middle ones), NaN for an all-NaN lane and without its warning: one sort puts NaN last, then
+    each lane's finite count picks its middle."""
+    ordered = np.sort(values, axis=axis)
+    if ordered.shape[axis] == 0:
+        return np.full(np.delete(ordered.shape, axis), np.nan)
+    count = np.count_nonzero(~np.isnan(ordered), axis=axis, keepdims=True)
+    low = np.take_along_axis(ordered, np.maximum((count - 1) // 2, 0), axis=axis)
+    high = np.take_along_axis(ordered, np.minimum(count // 2, ordered.shape[axis] - 1), axis=axis)
+    return np.squeeze(np.where(count > 0, (low + high) / 2, np.nan), axis=axis)
+
+
+def all_last(mask: np.ndarray) -> np.ndarray:
+    """``mask.all(axis=-1)`` by element-wise ands over the (short) last axis."""
+    out = mask[..., 0].copy()
+    for k in range(1, mask.shape[-1]):
+        out &= mask[..., k]
+    return out
+
+
+def any_last(mask: np.ndarray) -> np.ndarray:
+    """``mask.any(axis=-1)`` by element-wise ors over the (short) last axis."""
+    out = mask[..., 0].copy()
+    for k in range(1, mask.shape[-1]):
+        out |= mask[..., k]
+    return out
+
+
+def norm_last(vectors: np.ndarray) -> np.ndarray:
+    """``np.linalg.norm(vectors, axis=-1)``: the squares summed in numpy's order (first to last), then the root."""
+    total = vectors[..., 0] * vectors[..., 0]
+    for k in range(1, vectors.shape[-1]):
+        total = total + vectors[..., k] * vectors[..., k]
+    return np.sqrt(total)
