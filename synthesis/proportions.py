@@ -16,8 +16,7 @@ import numpy as np
 from motion import Motion, Skeleton
 from motion.errors import GaitwebError
 from motion.motion import TRACKED
-
-from .targets import column_nanmedian
+from motion.signal import nanmedian
 
 RATIO_LIMITS = (0.6, 1.6)
 
@@ -53,7 +52,7 @@ def measure_segments(capture: Motion, pairs: list[tuple[str, str]]) -> dict[tupl
     ok = np.isfinite(d)
     if capture.tracking is not None:
         ok &= (capture.tracking[:, ends[:, 0]] == TRACKED) & (capture.tracking[:, ends[:, 1]] == TRACKED)
-    median = column_nanmedian(np.where(ok, d, np.nan))
+    median = nanmedian(np.where(ok, d, np.nan))
     return {pair: float(m) for pair, m, n in zip(present, median, ok.sum(axis=0), strict=True) if n >= 3}
 
 

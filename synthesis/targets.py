@@ -33,6 +33,7 @@ from analysis.descriptor import (
 from analysis.robust import leg_length
 from motion import Motion
 from motion.motion import TRACKED
+from motion.signal import nanmedian
 
 from .figures import FIGURE_NAMES, FIGURE_PHASES, motion_figures
 
@@ -179,21 +180,11 @@ def guess_errors(motion: Motion, figures: np.ndarray, leg_m: float) -> np.ndarra
     return out
 
 
-def column_nanmedian(x: np.ndarray) -> np.ndarray:
-    """Median of each column (n, m) over its values that are not NaN (NaN for a column of NaN):
-    ``np.nanmedian`` without its masked-array path, which costs more than the sort on a query's cycles."""
-    ordered = np.sort(x, axis=0)                       # NaN sorts last
-    count = (~np.isnan(x)).sum(axis=0)
-    columns = np.arange(x.shape[1])
-    low, high = np.maximum(count - 1, 0) // 2, count // 2
-    return np.where(count > 0, (ordered[low, columns] + ordered[np.minimum(high, len(x) - 1), columns]) / 2, np.nan)
-
-
 def robust_median(per_cycle: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """(median, spread) over cycles of per-cycle figures (n, 32): MAD for linear figures; for phases the
     circular mean plus the median deviation from it, and 1 − the mean resultant length as the spread."""
-    median = column_nanmedian(per_cycle)
-    spread = column_nanmedian(np.abs(per_cycle - median))
+    median = nanmedian(per_cycle)
+    spread = nanmedian(np.abs(per_cycle - median))
     phases = per_cycle[:, ALL_PHASES]
     resultant = np.exp(1j * phases).mean(axis=0)
     centre = np.angle(resultant)

@@ -80,18 +80,3 @@ def test_candidates_restrict_the_blend(table):
     fit = fit_weights(query, features, scale, np.ones(features.shape[1], bool), np.array([0, 1, 2]),
                       _rotations(12, set()))
     assert set(fit.indices.tolist()) <= {0, 1, 2}
-
-
-def test_column_nanmedian_is_numpys_nanmedian():
-    """The targets' robust median skips NaN like ``np.nanmedian`` (the oracle), also for ±inf, ties and
-    columns that are all NaN, for any number of cycles."""
-    from synthesis.targets import column_nanmedian
-
-    rng = np.random.default_rng(7)
-    for n in (1, 2, 3, 4, 7, 12):
-        x = np.round(rng.normal(size=(n, 6)), 1)
-        x[rng.random(x.shape) < 0.3] = np.nan
-        x[:, 0], x[0, 1] = np.nan, np.inf
-        with np.errstate(all="ignore"), pytest.warns(RuntimeWarning):
-            expected = np.nanmedian(x, axis=0)
-        assert np.array_equal(column_nanmedian(x), expected, equal_nan=True), x
