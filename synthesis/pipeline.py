@@ -440,11 +440,14 @@ def jerk(motion: Motion) -> float:
 
 
 def output_figures(motion: Motion) -> np.ndarray:
-    """The descriptor and the extra figures (32,) of a looped synthesized motion over its known cycles."""
+    """The descriptor and the extra figures (32,) of a looped synthesized motion over its known cycles; of
+    one cycle, its own row (the mean over cycles would only add scipy's circular mean of one value)."""
     per_cycle = motion.meta["cycle_frames"]
     known = [SimpleCycle("left", s, s + per_cycle) for s in range(0, motion.n_frames - per_cycle, per_cycle)]
     legs = motion.skeleton.leg_length()
-    return np.concatenate([describe(motion, cycles=known), np.median(motion_figures(motion, known, legs), axis=0)])
+    rows = describe_cycles(motion, cycles=known)
+    descriptor = rows[0] if len(rows) == 1 else mean_descriptor(rows)
+    return np.concatenate([descriptor, np.median(motion_figures(motion, known, legs), axis=0)])
 
 
 def output_features(motion: Motion) -> np.ndarray:
@@ -535,9 +538,11 @@ def synthesize(query: Motion | str | os.PathLike, database: GaitDatabase, model:
 def matched_report(targets: GaitTargets, edit: dict, motion: Motion, skeleton: Skeleton) -> dict:
     """What the output was made to match and how near it came: per figure the query's robust value, the
     blend's, the written output's (measured on the planted, looped motion), whether it was matched (or
-    why not: ``unreliable``, ``clipped``) and the confidence (0..1) with which the blend was moved to it."""
+    why not: ``unreliable``, ``clipped``) and the confidence (0..1) with which the blend was moved to it.
+    The output's cycles are tiled copies, so one is measured: every figure reported here is the same on
+    each (only the root speed, not reported, differs at the clip's ends, where its gradient is one-sided)."""
     legs = skeleton.leg_length()
-    written = output_figures(motion)
+    written = output_figures(motion[:motion.meta["cycle_frames"] + 1])
     out = {"cycles_used": targets.n_cycles, "unreliable": dict(targets.unreliable), "clipped": edit["clipped"]}
     for angle in (*ANGLES, "left_knee", "right_knee"):
         out[angle] = {part: {"query": targets.value(f"{angle}_{part}"), "output": float(written[ALL_NAMES.index(f"{angle}_{part}")]),
