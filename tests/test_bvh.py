@@ -338,6 +338,23 @@ def test_writer_uses_zyx_without_source_orders_and_nests_breadth_first_skeletons
     assert np.abs(again.world_positions()[:, order] - motion.world_positions()).max() < 1e-7
 
 
+def test_writer_prints_repeated_poses_as_each_frame_alone() -> None:
+    """Tiled poses (one with a −0.0 where its twin has 0.0, a joint with moving offsets) are printed once and
+    reused: every row is the row the frame gets written on its own."""
+    from motion import Motion, Skeleton
+
+    sk = Skeleton(["root", "a", "b"], [-1, 0, 1], [[0, 1, 0], [0.2, 0, 0], [0, -0.5, 0]])
+    rot = np.tile(Rotation.random(4 * 3, random_state=2).as_quat().reshape(4, 3, 4), (3, 1, 1))
+    root = np.arange(36.0).reshape(12, 3) / 10
+    offsets = np.tile(sk.offsets, (12, 1, 1))
+    offsets[:, 2, 1] = np.tile([-0.4, -0.45, -0.3, -0.35], 3)
+    offsets[5, 2, 0] = -0.0  # frame 1's twin, printed "-0"
+    motion = Motion(sk, 30.0, rotations=rot, root_positions=root, local_translations=offsets)
+    rows = format_bvh(motion).splitlines()[-12:]
+    assert rows == [format_bvh(motion[k:k + 1]).splitlines()[-1] for k in range(12)]
+    assert rows[1].split()[3:] != rows[5].split()[3:] and rows[2].split()[3:] == rows[6].split()[3:]
+
+
 # ---------------------------------------------------------------------- malformed
 GOOD = VARIANT
 

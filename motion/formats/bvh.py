@@ -577,7 +577,9 @@ def write_bvh(motion: Motion, path: str | PathLike) -> None:
 def format_bvh(motion: Motion) -> str:
     """BVH text of a rotational motion: metres, the source's rotation orders (else ZYX).
 
-    Joints are written depth-first (BVH nesting), which may reorder a skeleton stored breadth-first.
+    Joints are written depth-first (BVH nesting), which may reorder a skeleton stored breadth-first. A pose
+    that recurs (a looped walk's tiled cycles differ only in the root's position) is converted and printed
+    once, its text reused: the same numbers, so the same text.
     """
     from scipy.spatial.transform import Rotation
     if not motion.is_rotational:
@@ -593,13 +595,17 @@ def format_bvh(motion: Motion) -> str:
     moving[0] = True
     if motion.local_translations is not None:
         moving[1:] = np.abs(motion.local_translations - sk.offsets).max(axis=(0, 2))[1:] > 0
-    eulers = np.empty((n_frames, n_joints, 3))
+    inner = moving & (np.arange(n_joints) > 0)
+    first, pose_of_frame = _distinct_rows(np.concatenate([motion.rotations.reshape(n_frames, -1),
+                                                          translations[:, inner].reshape(n_frames, -1)], axis=1))
+    poses = motion.rotations[first]
+    eulers = np.empty((len(first), n_joints, 3))
     for order in set(orders):
         members = [j for j in range(n_joints) if orders[j] == order]
-        quats = motion.rotations[:, members].reshape(-1, 4)
+        quats = poses[:, members].reshape(-1, 4)
         with warnings.catch_warnings():
             warnings.simplefilter("ignore", UserWarning)  # gimbal lock: the angles still compose exactly
-            eulers[:, members] = Rotation.from_quat(quats).as_euler(order, degrees=True).reshape(n_frames, -1, 3)
+            eulers[:, members] = Rotation.from_quat(quats).as_euler(order, degrees=True).reshape(len(first), -1, 3)
 
     num = f"%.{DIGITS}g"
     lines, columns = ["HIERARCHY"], []
@@ -617,7 +623,7 @@ def format_bvh(motion: Motion) -> str:
             site = sk.end_sites.get(j, np.zeros(3))
             lines += [f"{pad}\tEnd Site", f"{pad}\t{{", f"{pad}\t\tOFFSET " + " ".join(num % v for v in site),
                       f"{pad}\t}}"]
-        columns += ([translations[:, j]] if moving[j] else []) + [eulers[:, j]]
+        columns += ([translations[first, j]] if inner[j] else []) + [eulers[:, j]]
         open_depth = depth if sk.children[j] else depth - 1
         if not sk.children[j]:
             lines.append(pad + "}")
@@ -625,5 +631,15 @@ def format_bvh(motion: Motion) -> str:
     lines += ["\t" * d + "}" for d in range(open_depth, -1, -1)]
     table = np.concatenate(columns, axis=1)
     lines += ["MOTION", f"Frames: {n_frames}", f"Frame Time: {1.0 / motion.fps!r}"]
-    row = " ".join([num] * table.shape[1]) + "\n"
-    return "\n".join(lines) + "\n" + (row * n_frames) % tuple(table.ravel())
+    pose_row = " ".join([num] * table.shape[1])
+    printed = [pose_row % tuple(values) for values in table.tolist()]  # Python floats print faster than numpy's
+    roots = [f"{num} {num} {num} " % tuple(xyz) for xyz in translations[:, 0].tolist()]
+    return "\n".join(lines) + "\n" + "".join(root + printed[k] + "\n" for root, k in zip(roots, pose_of_frame, strict=True))
+
+
+def _distinct_rows(values: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(the first frame of each distinct row, each frame's distinct row) of ``values`` (F, k), compared bit
+    for bit, so 0.0 and −0.0, which print differently, stay apart."""
+    rows = np.ascontiguousarray(values).view(np.dtype((np.void, values.shape[1] * values.itemsize)))[:, 0]
+    _, first, inverse = np.unique(rows, return_index=True, return_inverse=True)
+    return first, inverse.reshape(-1)
