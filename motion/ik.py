@@ -3,6 +3,8 @@ planting): hip and knee turn so that the ankle reaches a target, the foot keeps 
 
 from __future__ import annotations
 
+from collections.abc import Sequence
+
 import numpy as np
 
 from .errors import GaitwebError
@@ -21,20 +23,25 @@ def _angle(u: np.ndarray, v: np.ndarray) -> np.ndarray:
     return np.arccos(np.clip(np.sum(u * v, axis=-1), -1.0, 1.0))
 
 
-def two_bone_ik(motion: Motion, hip: int, knee: int, ankle: int, targets: np.ndarray,
-                straight_axis: np.ndarray | None = None) -> np.ndarray:
+def two_bone_ik(motion: Motion, hip: int | Sequence[int], knee: int | Sequence[int], ankle: int | Sequence[int],
+                targets: np.ndarray, straight_axis: np.ndarray | None = None) -> np.ndarray:
     """Local rotations (F, J, 4) with hip and knee turned so the ankle reaches ``targets`` (F, 3) where
-    reachable (else as near as the leg's length allows); the ankle keeps its world orientation.
+    reachable (else as near as the leg's length allows); the ankle keeps its world orientation. Given L legs
+    (``hip``, ``knee``, ``ankle`` sequences, ``targets`` (F, L, 3)), all are solved in one pass: the legs are
+    independent chains, and one pass costs about what one leg does on a clip's frames.
 
     The knee bends in its own plane (hip, knee, ankle); where the leg is straight that plane is undefined and
-    the knee bends about ``straight_axis`` (F, 3): the body's right (minus its lateral axis) bends it
-    forward (default: world −X, the right of a walker facing +Z)."""
+    the knee bends about ``straight_axis`` (F, 3) or (F, L, 3): the body's right (minus its lateral axis)
+    bends it forward (default: world −X, the right of a walker facing +Z)."""
     sk = motion.skeleton
-    if sk.parents[knee] != hip or sk.parents[ankle] != knee:
-        raise GaitwebError(f"leg IK needs hip → knee → ankle as direct parents ({sk.names[hip]}, "
-                           f"{sk.names[knee]}, {sk.names[ankle]})")
+    hips, knees, ankles = (np.atleast_1d(np.asarray(j, dtype=np.int64)) for j in (hip, knee, ankle))
+    if np.any(sk.parents[knees] != hips) or np.any(sk.parents[ankles] != knees):
+        wrong = next(k for k in range(len(hips)) if sk.parents[knees[k]] != hips[k] or sk.parents[ankles[k]] != knees[k])
+        raise GaitwebError(f"leg IK needs hip → knee → ankle as direct parents ({sk.names[hips[wrong]]}, "
+                           f"{sk.names[knees[wrong]]}, {sk.names[ankles[wrong]]})")
     pos = motion.world_positions()
-    a, b, c = pos[:, hip], pos[:, knee], pos[:, ankle]
+    a, b, c = pos[:, hips], pos[:, knees], pos[:, ankles]
+    targets = np.reshape(targets, a.shape)
     u_ab, l_ab = _unit(b - a)
     u_cb, l_cb = _unit(b - c)
     u_ac, _ = _unit(c - a)
@@ -45,24 +52,24 @@ def two_bone_ik(motion: Motion, hip: int, knee: int, ankle: int, targets: np.nda
     ba_bc_1 = np.arccos(np.clip((l_at ** 2 - l_ab ** 2 - l_cb ** 2) / (-2 * l_ab * l_cb), -1, 1))
     axis0, n0 = _unit(cross(u_ac, u_ab))
     straight = n0 < 1e-6
-    fallback = np.broadcast_to([-1.0, 0.0, 0.0], axis0.shape) if straight_axis is None else straight_axis
-    axis0[straight] = _unit(fallback)[0][straight]
+    fallback = [-1.0, 0.0, 0.0] if straight_axis is None else np.reshape(straight_axis, (len(a), -1, 3))
+    axis0[straight] = _unit(np.broadcast_to(fallback, axis0.shape))[0][straight]
     axis1, n1 = _unit(cross(u_ac, u_at))
     axis1[n1 < 1e-12] = axis0[n1 < 1e-12]
     glob = motion.global_quaternions()
-    g_parent, g_hip_0, g_knee_0, g_ankle = (glob[:, j] for j in (sk.parents[hip], hip, knee, ankle))
+    g_parent, g_hip_0, g_knee_0, g_ankle = (glob[:, j] for j in (sk.parents[hips], hips, knees, ankles))
     turn = quat_multiply(_axis_angle(axis1, ac_at_0), _axis_angle(axis0, ac_ab_1 - ac_ab_0))
     g_hip = quat_multiply(turn, g_hip_0)
     g_knee = quat_multiply(turn, quat_multiply(_axis_angle(axis0, ba_bc_1 - ba_bc_0), g_knee_0))
     rotations = motion.rotations.copy()
-    for joint, parent_now, now in ((hip, g_parent, g_hip), (knee, g_hip, g_knee), (ankle, g_knee, g_ankle)):
+    for joints, parent_now, now in ((hips, g_parent, g_hip), (knees, g_hip, g_knee), (ankles, g_knee, g_ankle)):
         local = normalize_quaternions(quat_multiply(quat_conjugate(parent_now), now))
-        flipped = np.sum(local * rotations[:, joint], axis=-1, keepdims=True) < 0
-        rotations[:, joint] = np.where(flipped, -local, local)  # the hemisphere of the input rotation
+        flipped = np.sum(local * rotations[:, joints], axis=-1, keepdims=True) < 0
+        rotations[:, joints] = np.where(flipped, -local, local)  # the hemisphere of the input rotation
     return rotations
 
 
 def _axis_angle(axis: np.ndarray, angle: np.ndarray) -> np.ndarray:
-    """Quaternions (F, 4) turning by ``angle`` (F,) about unit ``axis`` (F, 3)."""
-    half = angle[:, None] / 2
-    return np.concatenate([axis * np.sin(half), np.cos(half)], axis=1)
+    """Quaternions (..., 4) turning by ``angle`` (...) about unit ``axis`` (..., 3)."""
+    half = angle[..., None] / 2
+    return np.concatenate([axis * np.sin(half), np.cos(half)], axis=-1)

@@ -13,7 +13,7 @@ orientation, and the correction fades in and out over a few frames around each i
 from __future__ import annotations
 
 import numpy as np
-from scipy.ndimage import binary_closing, gaussian_filter1d, label
+from scipy.ndimage import binary_closing, gaussian_filter1d
 
 from motion import Motion
 from motion.contacts import (
@@ -66,14 +66,27 @@ def describe_skate(skate: dict) -> str:
     return f"{100 * skate['max_m']:.2f} cm (largest of {skate['contacts']} contacts)"
 
 
+def _nearest(on: np.ndarray, n: int) -> np.ndarray:
+    """For each of ``n`` frames, the nearest of the sorted frames ``on`` (the earlier one on a tie), by one
+    binary search instead of an (n, len(on)) table of distances."""
+    after = np.minimum(np.searchsorted(on, np.arange(n)), len(on) - 1)
+    before = np.maximum(after - 1, 0)
+    frames = np.arange(n)
+    return np.where(np.abs(frames - on[before]) <= np.abs(on[after] - frames), on[before], on[after])
+
+
 def _fade(mask: np.ndarray, n_fade: int) -> np.ndarray:
     """1 on the mask, falling linearly to 0 over ``n_fade`` frames on each side of it."""
     if not mask.any():
         return np.zeros(len(mask))
-    frames = np.arange(len(mask))
-    on = np.flatnonzero(mask)
-    nearest = np.abs(frames[:, None] - on[None]).min(axis=1)
+    nearest = np.abs(np.arange(len(mask)) - _nearest(np.flatnonzero(mask), len(mask)))
     return np.clip(1.0 - nearest / (n_fade + 1), 0.0, 1.0)
+
+
+def _runs(mask: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(the first frame of each run of set frames, each frame's run: −1 where unset) of a mask (F,)."""
+    begins = mask & ~np.concatenate([[False], mask[:-1]])
+    return np.flatnonzero(begins), np.where(mask, np.cumsum(begins) - 1, -1)
 
 
 def held_while_low(down: np.ndarray, points: np.ndarray, fps: float, height_tol: float = HEIGHT_TOL,
@@ -83,13 +96,12 @@ def held_while_low(down: np.ndarray, points: np.ndarray, fps: float, height_tol:
     before lift-off is held rather than released at floor level."""
     lingering = (points[:, 1] < low_height(points[:, 1]) + height_tol) & \
         (horizontal_speed(points, fps) < 2 * speed_tol)
-    runs, n = label(lingering | down)
-    held = down.copy()
-    for k in range(1, n + 1):
-        frames = np.flatnonzero(runs == k)
-        started = frames[down[frames]]
-        if len(started):
-            held[started[0]:frames[-1] + 1] = True
+    within = lingering | down
+    begins, run = _runs(within)
+    seen = np.cumsum(down)
+    before = seen[begins] - down[begins]  # down frames before each run
+    held = np.zeros_like(within)
+    held[within] = seen[within] > before[run[within]]
     return held
 
 
@@ -100,7 +112,8 @@ def _pin_targets(positions: np.ndarray, motion: Motion, side: str, index: dict,
     A stance is the union of the ankle's and the toe's contact frames (short gaps closed). While only the
     heel is down the ankle is held where it touched down; from the first frame the toe is down the toe is
     held where it lands (given the held heel) until it rises or swings. Around a stance the correction offset fades out while the
-    foot keeps its own velocity, so lift-off and touch-down are not dragged. The vertical stays as blended."""
+    foot keeps its own velocity, so lift-off and touch-down are not dragged. The vertical stays as blended.
+    Every stance is anchored at once, by run bookkeeping over the frames."""
     F = motion.n_frames
     n_fade = max(1, int(round(FADE_S * motion.fps)))
     ankle = index[(side, "ankle")]
@@ -110,27 +123,29 @@ def _pin_targets(positions: np.ndarray, motion: Motion, side: str, index: dict,
     toe_down = held_while_low(down["toe"], positions[:, toe], motion.fps, height_tol, speed_tol) if toe is not None else np.zeros(F, dtype=bool)
     stance = binary_closing(down["ankle"] | toe_down, structure=np.ones(2 * n_fade + 1), border_value=0)
     stance |= down["ankle"] | toe_down
+    if not stance.any():
+        return positions[:, ankle].copy(), np.zeros(F)
+    begins, run = _runs(stance)
+    on_toe = np.flatnonzero(toe_down)  # toe-down frames lie within stances
+    toe_runs, first = np.unique(run[on_toe], return_index=True)
+    touch = np.full(len(begins), F)    # each stance's first toe-down frame (F: none)
+    touch[toe_runs] = on_toe[first]
+    frames = np.flatnonzero(stance)
+    r = run[frames]
+    held_ankle = positions[begins, ankle]
     anchor = np.full((F, 3), np.nan)
-    stances, n = label(stance)
-    for k in range(1, n + 1):
-        frames = np.flatnonzero(stances == k)
-        on_toe = frames[toe_down[frames]]
-        heel_end = on_toe[0] if len(on_toe) else frames[-1] + 1
-        heel = frames[frames < heel_end]
-        held_ankle = positions[heel[0], ankle] if len(heel) else None
-        anchor[heel] = held_ankle
-        if len(on_toe):
-            first = on_toe[0]
-            lever = positions[first, toe] - positions[first, ankle]
-            held_toe = held_ankle + lever if held_ankle is not None else positions[first, toe]
-            toe_frames = frames[frames >= first]
-            anchor[toe_frames] = held_toe + positions[toe_frames, ankle] - positions[toe_frames, toe]
-    pinned = ~np.isnan(anchor[:, 0])
-    weights = _fade(pinned, n_fade)
-    if not pinned.any():
-        return positions[:, ankle].copy(), weights
-    held = np.flatnonzero(pinned)
-    offset = (anchor - positions[:, ankle])[held[np.abs(np.arange(F)[:, None] - held[None]).argmin(axis=1)]]
+    on_heel = frames < touch[r]
+    anchor[frames[on_heel]] = held_ankle[r[on_heel]]
+    if len(toe_runs):
+        t = touch[toe_runs]
+        lever = positions[t, toe] - positions[t, ankle]
+        held_toe = np.empty((len(begins), 3))
+        held_toe[toe_runs] = np.where((t > begins[toe_runs])[:, None], held_ankle[toe_runs] + lever, positions[t, toe])
+        late = frames[~on_heel]
+        anchor[late] = held_toe[run[late]] + positions[late, ankle] - positions[late, toe]
+    weights = _fade(stance, n_fade)
+    held = _nearest(frames, F)
+    offset = (anchor - positions[:, ankle])[held]
     offset[:, 1] = 0.0
     norm = np.linalg.norm(offset, axis=1, keepdims=True)
     offset *= np.minimum(1.0, MAX_PIN_OFFSET / np.maximum(norm, 1e-12))
@@ -181,18 +196,18 @@ def plant_feet(motion: Motion, height_tol: float = HEIGHT_TOL, speed_tol: float 
 
 def _plant_once(motion: Motion, height_tol: float, speed_tol: float) -> Motion:
     """One planting pass; the legs are independent chains below the pelvis, so both are solved from one
-    forward kinematics pass."""
+    forward kinematics pass, in one IK call."""
     sk = motion.skeleton
     index = foot_points(motion.skeleton)
     positions = motion.world_positions()
+    sides = [side for side in SIDES if sk.has(f"{side}_hip", f"{side}_knee", f"{side}_ankle")]
+    legs = [sk.require(f"{side}_hip", f"{side}_knee", f"{side}_ankle") for side in sides]
+    pins = [_pin_targets(positions, motion, side, index, height_tol, speed_tol) for side in sides]
+    active = [np.flatnonzero(weights > 0) for _, weights in pins]
+    if not any(len(frames) for frames in active):
+        return motion
+    solved = two_bone_ik(motion, *np.transpose(legs), np.stack([targets for targets, _ in pins], axis=1))
     rotations = motion.rotations.copy()
-    for side in SIDES:
-        if not sk.has(f"{side}_hip", f"{side}_knee", f"{side}_ankle"):
-            continue
-        leg = sk.require(f"{side}_hip", f"{side}_knee", f"{side}_ankle")
-        targets, weights = _pin_targets(positions, motion, side, index, height_tol, speed_tol)
-        active = np.flatnonzero(weights > 0)
-        if len(active):
-            solved = two_bone_ik(motion, *leg, targets)
-            rotations[np.ix_(active, leg)] = solved[np.ix_(active, leg)]
+    for leg, frames in zip(legs, active, strict=True):
+        rotations[np.ix_(frames, leg)] = solved[np.ix_(frames, leg)]
     return motion.copy(rotations=rotations)

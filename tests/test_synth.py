@@ -47,6 +47,32 @@ class Says:
         return np.full(n, self.label), np.linspace(0.1, 0.4, n) if self.label == DISSIMILAR else np.full(n, 0.9)
 
 
+def test_planting_run_bookkeeping_matches_the_per_run_loops():
+    """The vectorized nearest-frame search and held-while-low extension give what a distance table and a
+    loop over labelled runs give, on random masks (ties to the earlier frame, runs at both ends)."""
+    from scipy.ndimage import label
+
+    from synthesis.feet import _nearest, held_while_low
+
+    rng = np.random.default_rng(3)
+    for _ in range(50):
+        n = int(rng.integers(2, 80))
+        down = rng.random(n) < rng.choice([0.0, 0.2])
+        points = np.column_stack([np.cumsum(rng.normal(0, 0.01, n)), rng.random(n) * 0.06, np.zeros(n)])
+        on = np.flatnonzero(rng.random(n) < 0.3)
+        if len(on):
+            assert np.array_equal(_nearest(on, n), on[np.abs(np.arange(n)[:, None] - on[None]).argmin(axis=1)])
+        low = (points[:, 1] < np.percentile(points[:, 1], 5) + 0.03) & (np.abs(np.gradient(points[:, 0])) * 60 < 1.0)
+        runs, k = label(low | down)
+        expected = down.copy()
+        for run in range(1, k + 1):
+            frames = np.flatnonzero(runs == run)
+            started = frames[down[frames]]
+            if len(started):
+                expected[started[0]:frames[-1] + 1] = True
+        assert np.array_equal(held_while_low(down, points, 60.0), expected)
+
+
 @pytest.mark.parametrize(("method", "skate_m"), [("paper", 0.01), ("gaitweb", 0.02)])
 def test_synthesized_bvh_rereads_loops_and_keeps_feet_planted(population, tmp_path, method, skate_m):
     """The edited blend of the gaitweb method skates a little more than the paper's plain blend (its legs no
