@@ -15,7 +15,7 @@ MIN_REACH = 0.02  # m: targets nearer the hip than this are pushed out to it (th
 
 
 def _unit(v: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    norm = np.linalg.norm(v, axis=-1, keepdims=True)
+    norm = np.sqrt(np.add.reduce(v * v, axis=-1, keepdims=True))  # np.linalg.norm without its dispatch
     return v / np.maximum(norm, 1e-12), norm[..., 0]
 
 
@@ -42,12 +42,9 @@ def two_bone_ik(motion: Motion, hip: int | Sequence[int], knee: int | Sequence[i
     pos = motion.world_positions()
     a, b, c = pos[:, hips], pos[:, knees], pos[:, ankles]
     targets = np.reshape(targets, a.shape)
-    u_ab, l_ab = _unit(b - a)
-    u_cb, l_cb = _unit(b - c)
-    u_ac, _ = _unit(c - a)
-    u_at, l_at = _unit(targets - a)
+    (u_ab, u_cb, u_ac, u_at), (l_ab, l_cb, _, l_at) = _unit(np.stack([b - a, b - c, c - a, targets - a]))
     l_at = np.clip(l_at, MIN_REACH, l_ab + l_cb - 1e-4)
-    ac_ab_0, ba_bc_0, ac_at_0 = _angle(u_ac, u_ab), _angle(-u_ab, -u_cb), _angle(u_ac, u_at)
+    ac_ab_0, ba_bc_0, ac_at_0 = _angle(np.stack([u_ac, -u_ab, u_ac]), np.stack([u_ab, -u_cb, u_at]))
     ac_ab_1 = np.arccos(np.clip((l_cb ** 2 - l_ab ** 2 - l_at ** 2) / (-2 * l_ab * l_at), -1, 1))
     ba_bc_1 = np.arccos(np.clip((l_at ** 2 - l_ab ** 2 - l_cb ** 2) / (-2 * l_ab * l_cb), -1, 1))
     axis0, n0 = _unit(cross(u_ac, u_ab))
@@ -59,13 +56,16 @@ def two_bone_ik(motion: Motion, hip: int | Sequence[int], knee: int | Sequence[i
     glob = motion.global_quaternions()
     g_parent, g_hip_0, g_knee_0, g_ankle = (glob[:, j] for j in (sk.parents[hips], hips, knees, ankles))
     turn = quat_multiply(_axis_angle(axis1, ac_at_0), _axis_angle(axis0, ac_ab_1 - ac_ab_0))
-    g_hip = quat_multiply(turn, g_hip_0)
-    g_knee = quat_multiply(turn, quat_multiply(_axis_angle(axis0, ba_bc_1 - ba_bc_0), g_knee_0))
+    bent_knee = quat_multiply(_axis_angle(axis0, ba_bc_1 - ba_bc_0), g_knee_0)
+    g_hip, g_knee = np.moveaxis(quat_multiply(turn[:, :, None], np.stack([g_hip_0, bent_knee], axis=2)), 2, 0)
+    # hip, knee and ankle locals in one product: (F, L, 3, 4), each joint's new global under its parent's
+    joints = np.stack([hips, knees, ankles], axis=1)
+    now = np.stack([g_hip, g_knee, g_ankle], axis=2)
+    parent_now = np.stack([g_parent, g_hip, g_knee], axis=2)
+    local = normalize_quaternions(quat_multiply(quat_conjugate(parent_now), now))
     rotations = motion.rotations.copy()
-    for joints, parent_now, now in ((hips, g_parent, g_hip), (knees, g_hip, g_knee), (ankles, g_knee, g_ankle)):
-        local = normalize_quaternions(quat_multiply(quat_conjugate(parent_now), now))
-        flipped = np.sum(local * rotations[:, joints], axis=-1, keepdims=True) < 0
-        rotations[:, joints] = np.where(flipped, -local, local)  # the hemisphere of the input rotation
+    flipped = np.sum(local * rotations[:, joints], axis=-1, keepdims=True) < 0
+    rotations[:, joints] = np.where(flipped, -local, local)  # the hemisphere of the input rotation
     return rotations
 
 
