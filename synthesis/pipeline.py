@@ -44,6 +44,7 @@ from motion.cycles import GaitCycle, cycles
 from motion.errors import GaitwebError, NotEnoughDataError
 from motion.filters import lowpass
 from motion.io import load_segments, save_bvh
+from motion.quaternions import normalize_quaternions, quat_apply, quat_multiply
 
 from .blend import blend_arrays, inverse_distance_weights
 from .cycle import PhaseCycle
@@ -401,14 +402,18 @@ def looped_motion(cycle: PhaseCycle, n_cycles: int, fps: float = OUTPUT_FPS) -> 
 
 
 def thigh_change(before: Motion, after: Motion, frames: slice) -> float:
-    """Largest change (rad) of either thigh's sagittal angle (hip → knee against +Z) over ``frames``."""
-    change = 0.0
-    for side in ("left", "right"):
-        hip, knee = before.skeleton.require(f"{side}_hip", f"{side}_knee")
-        a, b = (m.world_positions()[frames] for m in (before, after))
-        angles = [np.arctan2(-(p[:, knee, 1] - p[:, hip, 1]), p[:, knee, 2] - p[:, hip, 2]) for p in (a, b)]
-        change = max(change, float(np.abs(wrap_angle(angles[1] - angles[0])).max()))
-    return change
+    """Largest change (rad) of either thigh's sagittal angle (hip → knee against +Z) over ``frames``, from
+    ``before`` to ``after``, a planting of it (their rotations differ below the hips only): the planted
+    thighs are the planted hip rotations under ``before``'s pelvis, so ``after`` needs no forward kinematics."""
+    sk = before.skeleton
+    hips, knees = np.array(sk.require("left_hip", "right_hip")), np.array(sk.require("left_knee", "right_knee"))
+    pos = before.world_positions()[frames]
+    g_hip = quat_multiply(before.global_quaternions()[frames][:, sk.parents[hips]],
+                          normalize_quaternions(after.rotations[frames][:, hips]))
+    offsets = sk.offsets[knees] if after.local_translations is None else after.local_translations[frames][:, knees]
+    angles = [np.arctan2(-thigh[..., 1], thigh[..., 2]) for thigh in (pos[:, knees] - pos[:, hips],
+                                                                       quat_apply(g_hip, offsets))]
+    return float(np.abs(wrap_angle(angles[1] - angles[0])).max())
 
 
 def gait_from_weights(database: GaitDatabase, indices: np.ndarray, weights: np.ndarray, skeleton: Skeleton,
