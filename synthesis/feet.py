@@ -69,18 +69,10 @@ def describe_skate(skate: dict) -> str:
 def _nearest(on: np.ndarray, n: int) -> np.ndarray:
     """For each of ``n`` frames, the nearest of the sorted frames ``on`` (the earlier one on a tie), by one
     binary search instead of an (n, len(on)) table of distances."""
-    after = np.minimum(np.searchsorted(on, np.arange(n)), len(on) - 1)
-    before = np.maximum(after - 1, 0)
     frames = np.arange(n)
+    after = np.minimum(np.searchsorted(on, frames), len(on) - 1)
+    before = np.maximum(after - 1, 0)
     return np.where(np.abs(frames - on[before]) <= np.abs(on[after] - frames), on[before], on[after])
-
-
-def _fade(mask: np.ndarray, n_fade: int) -> np.ndarray:
-    """1 on the mask, falling linearly to 0 over ``n_fade`` frames on each side of it."""
-    if not mask.any():
-        return np.zeros(len(mask))
-    nearest = np.abs(np.arange(len(mask)) - _nearest(np.flatnonzero(mask), len(mask)))
-    return np.clip(1.0 - nearest / (n_fade + 1), 0.0, 1.0)
 
 
 def _runs(mask: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -143,8 +135,8 @@ def _pin_targets(positions: np.ndarray, motion: Motion, side: str, index: dict,
         held_toe[toe_runs] = np.where((t > begins[toe_runs])[:, None], held_ankle[toe_runs] + lever, positions[t, toe])
         late = frames[~on_heel]
         anchor[late] = held_toe[run[late]] + positions[late, ankle] - positions[late, toe]
-    weights = _fade(stance, n_fade)
-    held = _nearest(frames, F)
+    held = _nearest(frames, F)  # the correction fades out linearly over n_fade frames around each stance
+    weights = np.clip(1.0 - np.abs(np.arange(F) - held) / (n_fade + 1), 0.0, 1.0)
     offset = (anchor - positions[:, ankle])[held]
     offset[:, 1] = 0.0
     norm = np.linalg.norm(offset, axis=1, keepdims=True)
