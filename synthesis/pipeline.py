@@ -44,6 +44,7 @@ from motion.cycles import GaitCycle, cycles
 from motion.errors import GaitwebError, NotEnoughDataError
 from motion.filters import lowpass
 from motion.io import load_segments, save_bvh
+from motion.quaternions import normalize_quaternions, quat_apply, quat_multiply
 
 from .blend import blend_arrays, inverse_distance_weights
 from .cycle import PhaseCycle
@@ -401,14 +402,18 @@ def looped_motion(cycle: PhaseCycle, n_cycles: int, fps: float = OUTPUT_FPS) -> 
 
 
 def thigh_change(before: Motion, after: Motion, frames: slice) -> float:
-    """Largest change (rad) of either thigh's sagittal angle (hip → knee against +Z) over ``frames``."""
-    change = 0.0
-    for side in ("left", "right"):
-        hip, knee = before.skeleton.require(f"{side}_hip", f"{side}_knee")
-        a, b = (m.world_positions()[frames] for m in (before, after))
-        angles = [np.arctan2(-(p[:, knee, 1] - p[:, hip, 1]), p[:, knee, 2] - p[:, hip, 2]) for p in (a, b)]
-        change = max(change, float(np.abs(wrap_angle(angles[1] - angles[0])).max()))
-    return change
+    """Largest change (rad) of either thigh's sagittal angle (hip → knee against +Z) over ``frames``, from
+    ``before`` to ``after``, a planting of it (their rotations differ below the hips only): the planted
+    thighs are the planted hip rotations under ``before``'s pelvis, so ``after`` needs no forward kinematics."""
+    sk = before.skeleton
+    hips, knees = np.array(sk.require("left_hip", "right_hip")), np.array(sk.require("left_knee", "right_knee"))
+    pos = before.world_positions()[frames]
+    g_hip = quat_multiply(before.global_quaternions()[frames][:, sk.parents[hips]],
+                          normalize_quaternions(after.rotations[frames][:, hips]))
+    offsets = sk.offsets[knees] if after.local_translations is None else after.local_translations[frames][:, knees]
+    angles = [np.arctan2(-thigh[..., 1], thigh[..., 2]) for thigh in (pos[:, knees] - pos[:, hips],
+                                                                       quat_apply(g_hip, offsets))]
+    return float(np.abs(wrap_angle(angles[1] - angles[0])).max())
 
 
 def gait_from_weights(database: GaitDatabase, indices: np.ndarray, weights: np.ndarray, skeleton: Skeleton,
@@ -440,11 +445,14 @@ def jerk(motion: Motion) -> float:
 
 
 def output_figures(motion: Motion) -> np.ndarray:
-    """The descriptor and the extra figures (32,) of a looped synthesized motion over its known cycles."""
+    """The descriptor and the extra figures (32,) of a looped synthesized motion over its known cycles; of
+    one cycle, its own row (the mean over cycles would only add scipy's circular mean of one value)."""
     per_cycle = motion.meta["cycle_frames"]
     known = [SimpleCycle("left", s, s + per_cycle) for s in range(0, motion.n_frames - per_cycle, per_cycle)]
     legs = motion.skeleton.leg_length()
-    return np.concatenate([describe(motion, cycles=known), np.median(motion_figures(motion, known, legs), axis=0)])
+    rows = describe_cycles(motion, cycles=known)
+    descriptor = rows[0] if len(rows) == 1 else mean_descriptor(rows)
+    return np.concatenate([descriptor, np.median(motion_figures(motion, known, legs), axis=0)])
 
 
 def output_features(motion: Motion) -> np.ndarray:
@@ -535,9 +543,11 @@ def synthesize(query: Motion | str | os.PathLike, database: GaitDatabase, model:
 def matched_report(targets: GaitTargets, edit: dict, motion: Motion, skeleton: Skeleton) -> dict:
     """What the output was made to match and how near it came: per figure the query's robust value, the
     blend's, the written output's (measured on the planted, looped motion), whether it was matched (or
-    why not: ``unreliable``, ``clipped``) and the confidence (0..1) with which the blend was moved to it."""
+    why not: ``unreliable``, ``clipped``) and the confidence (0..1) with which the blend was moved to it.
+    The output's cycles are tiled copies, so one is measured: every figure reported here is the same on
+    each (only the root speed, not reported, differs at the clip's ends, where its gradient is one-sided)."""
     legs = skeleton.leg_length()
-    written = output_figures(motion)
+    written = output_figures(motion[:motion.meta["cycle_frames"] + 1])
     out = {"cycles_used": targets.n_cycles, "unreliable": dict(targets.unreliable), "clipped": edit["clipped"]}
     for angle in (*ANGLES, "left_knee", "right_knee"):
         out[angle] = {part: {"query": targets.value(f"{angle}_{part}"), "output": float(written[ALL_NAMES.index(f"{angle}_{part}")]),
