@@ -34,6 +34,7 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from dataclasses import dataclass
+from functools import lru_cache
 from typing import Protocol
 
 import numpy as np
@@ -201,13 +202,20 @@ def wrap_angle(angle: np.ndarray | float) -> np.ndarray:
     return np.where(wrapped <= -np.pi, np.pi, wrapped)
 
 
+@lru_cache(maxsize=64)
+def _sinusoid_solver(phase: bytes) -> np.ndarray:
+    """The least-squares solver (3, samples) of [sin, cos, 1] at the phases (float64 bytes): its
+    pseudo-inverse, made once per phase grid (a synthesis asks for the same grid some thirty times)."""
+    omega = 2 * np.pi * np.frombuffer(phase)
+    return np.linalg.pinv(np.column_stack([np.sin(omega), np.cos(omega), np.ones_like(omega)]))
+
+
 def fit_sinusoids(series: np.ndarray, phase: np.ndarray) -> np.ndarray:
     """Canonical (A ≥ 0, φ in (−π, π], c) fits of ``y = A sin(2π phase + φ) + c`` for each row of
-    ``series`` (cycles × samples), by one linear least-squares solve on [sin, cos, 1]."""
-    omega = 2 * np.pi * phase
-    design = np.column_stack([np.sin(omega), np.cos(omega), np.ones_like(omega)])
-    coef, *_ = np.linalg.lstsq(design, np.atleast_2d(series).T, rcond=None)   # (3, cycles)
-    a, b, c = coef
+    ``series`` (cycles × samples): the linear least-squares solution on [sin, cos, 1] (a row with a NaN
+    fits NaN)."""
+    solver = _sinusoid_solver(np.ascontiguousarray(phase, dtype=np.float64).tobytes())
+    a, b, c = solver @ np.atleast_2d(series).T   # (3, cycles)
     return np.column_stack([np.hypot(a, b), wrap_angle(np.arctan2(b, a)), c])
 
 

@@ -336,8 +336,8 @@ def _towards(now: np.ndarray, goal: np.ndarray, fit: np.ndarray, phase: np.ndarr
 def edit_cycle(cycle: PhaseCycle, targets: GaitTargets, envelope: Envelope) -> tuple[PhaseCycle, dict]:
     """The cycle edited towards the query's hip, forearm and knee sinusoids, step width, trunk lean and
     cadence, its feet kept at the blend's pitch (see the module docstring), and a report: per figure the
-    target, the value before and after, the largest ankle turn that kept a foot's pitch, and what was
-    clipped."""
+    target and the blend's value, the largest ankle turn that kept a foot's pitch, and what was clipped
+    (what the output reaches is measured on the planted, looped walk: ``pipeline.matched_report``)."""
     joints = _segments(cycle.skeleton)
     phase = np.linspace(0.0, 1.0, cycle.n_samples + 1)
     before = cycle_fits(cycle)
@@ -395,11 +395,10 @@ def edit_cycle(cycle: PhaseCycle, targets: GaitTargets, envelope: Envelope) -> t
         if duration != targets.duration_s:
             clipped.append("duration")
     edited = replace(edited, duration_s=duration).closed()
-    after = cycle_fits(edited)
-    report = {name: {"target": goals[name].round(4).tolist(), "before": before[name].round(4).tolist(),
-                     "after": after[name].round(4).tolist()} for name in goals}
+    report = {name: {"target": goals[name].round(4).tolist(), "before": before[name].round(4).tolist()}
+              for name in goals}
     report["step_width_m"] = {"target": targets.value("step_width_per_leg") * cycle.skeleton.leg_length(),
-                              "before": step_width(cycle), "after": step_width(edited)}
+                              "before": step_width(cycle)}
     report["duration_s"] = {"target": targets.duration_s, "before": cycle.duration_s, "after": duration}
     report["ankle_turn_max_rad"] = round(ankle_turn, 4)
     report["clipped"] = clipped
