@@ -8,6 +8,7 @@ case is ignored, and ``-``, ``_``, spaces and dots are removed (``Hip-Left`` == 
 from __future__ import annotations
 
 import re
+from functools import lru_cache
 
 import numpy as np
 
@@ -69,9 +70,10 @@ _PRIORITY: dict[str, tuple[str, ...]] = {
 NAME_PREFIX = re.compile(r"^(character\d*_|mixamorig\d*_|bip\d+[ _]|joint_)", flags=re.IGNORECASE)
 
 
+@lru_cache(maxsize=4096)
 def normalize(name: str) -> str:
     """Normalized spelling used for alias lookup (no namespace or exporter prefix, lower case, no
-    separators)."""
+    separators); remembered per name, since every file of a format repeats the same few dozen names."""
     name = re.split(r"[:|]", name)[-1]
     name = NAME_PREFIX.sub("", name)
     return re.sub(r"[\s_\-.]", "", name).lower()

@@ -149,7 +149,12 @@ class Skeleton:
         return float(np.ptp(allpos[:, 1]))
 
     def leg_length(self) -> float:
-        """Hip-to-ankle length in the rest pose (mean of both legs), summing bone lengths."""
+        """Hip-to-ankle length in the rest pose (mean of both legs), summing bone lengths; measured once
+        per skeleton (a synthesis asks about a hundred times; the offsets are never changed in place)."""
+        return self._leg_length
+
+    @cached_property
+    def _leg_length(self) -> float:
         lengths = []
         for side in ("left", "right"):
             if self.has(f"{side}_hip", f"{side}_ankle"):
