@@ -38,6 +38,7 @@ Only what the query shows reliably is matched (``GaitTargets.unreliable``); the 
 from __future__ import annotations
 
 from dataclasses import dataclass, replace
+from functools import lru_cache
 
 import numpy as np
 
@@ -133,6 +134,17 @@ def cycle_fits(cycle: PhaseCycle) -> dict[str, np.ndarray]:
     return _fits(curves, (*ANGLES, "left_knee", "right_knee"))
 
 
+@lru_cache(maxsize=256)
+def _subtrees(skeleton: Skeleton, joints: tuple[int, ...]) -> tuple[np.ndarray, np.ndarray]:
+    """The joints of the turned joints' subtrees and, for each, which turned joint (index into ``joints``)
+    it hangs from; the same few sets are turned a dozen times per edit."""
+    members = [skeleton.subtree(j) for j in joints]
+    moved = np.concatenate(members)
+    if len(np.unique(moved)) != len(moved):
+        raise ValueError(f"turned joints {list(joints)}: one is an ancestor of another")
+    return moved, np.repeat(np.arange(len(joints)), [len(m) for m in members])
+
+
 def rotate_about(cycle: PhaseCycle, turns: dict[int, np.ndarray], axis: np.ndarray = _LATERAL) -> PhaseCycle:
     """The cycle with each joint's segment turned by its angles (scalar or (S+1,)) rad about a world axis
     (by default the lateral one: positive swings the distal end back), through its local rotation; no
@@ -145,11 +157,7 @@ def rotate_about(cycle: PhaseCycle, turns: dict[int, np.ndarray], axis: np.ndarr
     half = np.stack([np.broadcast_to(np.asarray(d, dtype=np.float64), (len(glob),)) for d in turns.values()],
                     axis=1)[..., None] / 2
     turn = np.concatenate([np.sin(half) * axis, np.cos(half)], axis=-1)           # (S+1, K, 4)
-    members = [skeleton.subtree(j) for j in joints]
-    moved = np.concatenate(members)
-    if len(np.unique(moved)) != len(moved):
-        raise ValueError(f"turned joints {joints.tolist()}: one is an ancestor of another")
-    owner = np.repeat(np.arange(len(joints)), [len(m) for m in members])
+    moved, owner = _subtrees(skeleton, tuple(turns))
     pivot = pos[:, joints[owner]]
     glob, pos = glob.copy(), pos.copy()
     glob[:, moved] = quat_multiply(turn[:, owner], glob[:, moved])
