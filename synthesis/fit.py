@@ -119,8 +119,9 @@ def rotation_gap_deg(rotations: np.ndarray, anchors: np.ndarray) -> np.ndarray:
     indices into the K): per joint the mean angle over phase samples, then the ``GAP_PERCENTILE``-th
     percentile over joints, in degrees, (A, K); every anchor in one pass."""
     r = np.asarray(rotations, dtype=np.float64)
-    dot = np.abs(np.einsum("ksjq,asjq->aksj", r, r[np.asarray(anchors)]))
-    per_joint = np.degrees(2 * np.arccos(np.clip(dot, 0.0, 1.0))).mean(axis=2)
+    dot = np.abs(np.einsum("ksjq,asjq->aksj", r, r[np.asarray(anchors)], optimize=True))
+    np.minimum(dot, 1.0, out=dot)
+    per_joint = np.degrees(2 * np.arccos(dot).mean(axis=2))
     return np.percentile(per_joint, GAP_PERCENTILE, axis=2)
 
 
