@@ -54,37 +54,55 @@ def horizontal_speed(points: np.ndarray, fps: float) -> np.ndarray:
     return np.sqrt(step[..., 0] ** 2 + step[..., 1] ** 2) * fps
 
 
-def low_height(heights: np.ndarray) -> float:
+def low_height(heights: np.ndarray) -> float | np.ndarray:
     """A foot point's own low height: the ``LOW_PERCENTILE``-th percentile of its heights (F,), NaNs left
-    out (``np.nanpercentile``'s linear interpolation, without its general machinery); NaN when none."""
-    known = np.sort(heights[~np.isnan(heights)])
-    if len(known) == 0:
-        return float("nan")
-    at = LOW_PERCENTILE / 100 * (len(known) - 1)
-    below = int(at)
-    above = min(below + 1, len(known) - 1)
-    return float(known[below] + (known[above] - known[below]) * (at - below))
+    out (``np.nanpercentile``'s linear interpolation, without its general machinery); NaN when none. Given
+    the heights of several points (F, ...), theirs (...), in one sort."""
+    if len(heights) == 0:
+        return float("nan") if np.ndim(heights) == 1 else np.full(np.shape(heights)[1:], np.nan)
+    ordered = np.sort(heights, axis=0)  # NaNs sort last
+    known = np.sum(~np.isnan(heights), axis=0)
+    at = LOW_PERCENTILE / 100 * (np.maximum(known, 1) - 1)
+    below = at.astype(np.int64)
+    above = np.minimum(below + 1, np.maximum(known, 1) - 1)
+    low, high = (np.take_along_axis(ordered, np.expand_dims(i, 0), axis=0)[0] for i in (below, above))
+    value = np.where(known > 0, low + (high - low) * (at - below), np.nan)
+    return float(value) if np.ndim(value) == 0 else value
 
 
-def close_short_gaps(mask: np.ndarray) -> np.ndarray:
-    """The mask (F,) with gaps of one or two frames between set frames set: a binary closing by three
-    frames (``scipy.ndimage.binary_closing(mask, np.ones(3), border_value=0) | mask``) written out with
+def close_short_gaps(mask: np.ndarray, reach: int = 1) -> np.ndarray:
+    """The mask (F, ...) with its gaps of up to ``2 * reach`` frames between set frames set: a binary closing
+    over ``2 * reach + 1`` frames along the first axis, the border counting as unset
+    (``scipy.ndimage.binary_closing(mask, np.ones(2 * reach + 1), border_value=0) | mask``), written with
     shifted copies, which costs less than scipy's general morphology on a clip's frames."""
+    n = len(mask)
+    shifts = range(1, min(reach, n - 1) + 1)
     dilated = mask.copy()
-    dilated[1:] |= mask[:-1]
-    dilated[:-1] |= mask[1:]
+    for k in shifts:
+        dilated[k:] |= mask[:n - k]
+        dilated[:n - k] |= mask[k:]
     eroded = dilated.copy()
-    eroded[1:] &= dilated[:-1]
-    eroded[:-1] &= dilated[1:]
-    eroded[[0, -1]] = False  # the border counts as unset
+    for k in shifts:
+        eroded[k:] &= dilated[:n - k]
+        eroded[:n - k] &= dilated[k:]
+    eroded[:reach] = False  # the border counts as unset
+    eroded[max(n - reach, 0):] = False
     return eroded | mask
+
+
+def low_and_speed(points: np.ndarray, fps: float, height_tol: float = HEIGHT_TOL) -> tuple[np.ndarray, np.ndarray]:
+    """(frames (F, ...) where foot points (F, ..., 3) are within ``height_tol`` of their own low height,
+    their horizontal speed (F, ...)): what contacts are made of, computed once for every point."""
+    heights = points[..., 1]
+    return heights < low_height(heights) + height_tol, horizontal_speed(points, fps)
 
 
 def contact_mask(points: np.ndarray, fps: float, height_tol: float = HEIGHT_TOL,
                  speed_tol: float = SPEED_TOL) -> np.ndarray:
-    """Frames (F,) where a foot point (F, 3) is down: low and slow; gaps of one or two frames are closed."""
-    low = points[:, 1] < low_height(points[:, 1]) + height_tol
-    return close_short_gaps(low & (horizontal_speed(points, fps) < speed_tol))
+    """Frames (F, ...) where foot points (F, ..., 3) are down: low and slow; gaps of one or two frames are
+    closed."""
+    low, speed = low_and_speed(points, fps, height_tol)
+    return close_short_gaps(low & (speed < speed_tol))
 
 
 def foot_points(skeleton: Skeleton) -> dict[tuple[str, str], int]:

@@ -13,18 +13,18 @@ orientation, and the correction fades in and out over a few frames around each i
 from __future__ import annotations
 
 import numpy as np
-from scipy.ndimage import binary_closing, gaussian_filter1d
+from scipy.ndimage import gaussian_filter1d
 
 from motion import Motion
 from motion.contacts import (
     HEIGHT_TOL,
     SIDES,
     SPEED_TOL,
+    close_short_gaps,
     contact_mask,
     contacts,
     foot_points,
-    horizontal_speed,
-    low_height,
+    low_and_speed,
 )
 from motion.ik import two_bone_ik
 
@@ -81,13 +81,10 @@ def _runs(mask: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return np.flatnonzero(begins), np.where(mask, np.cumsum(begins) - 1, -1)
 
 
-def held_while_low(down: np.ndarray, points: np.ndarray, fps: float, height_tol: float = HEIGHT_TOL,
-                   speed_tol: float = SPEED_TOL) -> np.ndarray:
-    """A contact mask extended over the low, not yet swinging frames that follow it: once down, a foot
-    point stays down until it rises or clearly swings (twice ``speed_tol``), so a blended foot that slides
-    before lift-off is held rather than released at floor level."""
-    lingering = (points[:, 1] < low_height(points[:, 1]) + height_tol) & \
-        (horizontal_speed(points, fps) < 2 * speed_tol)
+def held_while_low(down: np.ndarray, lingering: np.ndarray) -> np.ndarray:
+    """A contact mask (F,) extended over the ``lingering`` frames (F,: low, and slower than twice the
+    contact speed) that follow it: once down, a foot point stays down until it rises or clearly swings, so a
+    blended foot that slides before lift-off is held rather than released at floor level."""
     within = lingering | down
     begins, run = _runs(within)
     seen = np.cumsum(down)
@@ -97,24 +94,19 @@ def held_while_low(down: np.ndarray, points: np.ndarray, fps: float, height_tol:
     return held
 
 
-def _pin_targets(positions: np.ndarray, motion: Motion, side: str, index: dict,
-                 height_tol: float, speed_tol: float) -> tuple[np.ndarray, np.ndarray]:
-    """Ankle targets (F, 3) and their weights (F,) for one leg.
+def _pin_targets(positions: np.ndarray, fps: float, ankle: int, toe: int | None, ankle_down: np.ndarray,
+                 toe_down: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Ankle targets (F, 3) and their weights (F,) for one leg, from its ankle's contact frames and its
+    toe's (held while low, :func:`held_while_low`; none set where there is no toe).
 
     A stance is the union of the ankle's and the toe's contact frames (short gaps closed). While only the
     heel is down the ankle is held where it touched down; from the first frame the toe is down the toe is
     held where it lands (given the held heel) until it rises or swings. Around a stance the correction offset fades out while the
     foot keeps its own velocity, so lift-off and touch-down are not dragged. The vertical stays as blended.
     Every stance is anchored at once, by run bookkeeping over the frames."""
-    F = motion.n_frames
-    n_fade = max(1, int(round(FADE_S * motion.fps)))
-    ankle = index[(side, "ankle")]
-    toe = index.get((side, "toe"))
-    down = {point: contact_mask(positions[:, j], motion.fps, height_tol, speed_tol)
-            for point, j in (("ankle", ankle), ("toe", toe)) if j is not None}
-    toe_down = held_while_low(down["toe"], positions[:, toe], motion.fps, height_tol, speed_tol) if toe is not None else np.zeros(F, dtype=bool)
-    stance = binary_closing(down["ankle"] | toe_down, structure=np.ones(2 * n_fade + 1), border_value=0)
-    stance |= down["ankle"] | toe_down
+    F = len(positions)
+    n_fade = max(1, int(round(FADE_S * fps)))
+    stance = close_short_gaps(ankle_down | toe_down, reach=n_fade)
     if not stance.any():
         return positions[:, ankle].copy(), np.zeros(F)
     begins, run = _runs(stance)
@@ -151,12 +143,10 @@ def stance_velocity_correction(motion: Motion, height_tol: float = HEIGHT_TOL,
     it makes the body travel as far as its stance legs carry it, so IK only has residuals to fix."""
     positions = motion.world_positions()
     velocity = np.gradient(positions, axis=0) * motion.fps
-    total = np.zeros((motion.n_frames, 3))
-    count = np.zeros(motion.n_frames)
-    for (_, _), j in foot_points(motion.skeleton).items():
-        down = contact_mask(positions[:, j], motion.fps, height_tol, speed_tol)
-        total[down] -= velocity[down, j]
-        count += down
+    points = list(foot_points(motion.skeleton).values())
+    down = contact_mask(positions[:, points], motion.fps, height_tol, speed_tol)  # (F, points)
+    count = down.sum(axis=1)
+    total = -np.where(down[..., None], velocity[:, points], 0.0).sum(axis=1)
     correction = np.where(count[:, None] > 0, total / np.maximum(count, 1)[:, None], 0.0)
     correction[:, 1] = 0.0
     return gaussian_filter1d(correction, sigma=FADE_S * motion.fps / 2, axis=0, mode="nearest")
@@ -190,11 +180,20 @@ def _plant_once(motion: Motion, height_tol: float, speed_tol: float) -> Motion:
     """One planting pass; the legs are independent chains below the pelvis, so both are solved from one
     forward kinematics pass, in one IK call."""
     sk = motion.skeleton
-    index = foot_points(motion.skeleton)
+    index = foot_points(sk)
     positions = motion.world_positions()
     sides = [side for side in SIDES if sk.has(f"{side}_hip", f"{side}_knee", f"{side}_ankle")]
     legs = [sk.require(f"{side}_hip", f"{side}_knee", f"{side}_ankle") for side in sides]
-    pins = [_pin_targets(positions, motion, side, index, height_tol, speed_tol) for side in sides]
+    column = {key: k for k, key in enumerate(index)}  # every foot point's contacts in one pass
+    low, speed = low_and_speed(positions[:, list(index.values())], motion.fps, height_tol)
+    down = close_short_gaps(low & (speed < speed_tol))
+    lingering = low & (speed < 2 * speed_tol)
+    pins = []
+    for side in sides:
+        toe = column.get((side, "toe"))
+        toe_down = np.zeros(len(positions), dtype=bool) if toe is None else held_while_low(down[:, toe], lingering[:, toe])
+        pins.append(_pin_targets(positions, motion.fps, index[(side, "ankle")], index.get((side, "toe")),
+                                 down[:, column[(side, "ankle")]], toe_down))
     active = [np.flatnonzero(weights > 0) for _, weights in pins]
     if not any(len(frames) for frames in active):
         return motion

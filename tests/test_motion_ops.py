@@ -183,11 +183,19 @@ def test_contact_primitives_give_what_scipy_and_numpy_give():
     rng = np.random.default_rng(5)
     for n in (1, 2, 3, 10, 200):
         mask = rng.random(n) < 0.6
-        assert np.array_equal(close_short_gaps(mask), binary_closing(mask, structure=np.ones(3), border_value=0) | mask)
-        heights = rng.normal(0.1, 0.05, n)
-        heights[rng.random(n) < 0.1] = np.nan
-        expected = np.nanpercentile(heights, 5) if not np.isnan(heights).all() else np.nan
-        assert np.isclose(low_height(heights), expected, rtol=0, atol=1e-15, equal_nan=True)
+        for reach in (1, 2, 6):
+            expected = binary_closing(mask, structure=np.ones(2 * reach + 1), border_value=0) | mask
+            assert np.array_equal(close_short_gaps(mask, reach), expected)
+        columns = rng.random((n, 4)) < 0.6
+        expected = np.column_stack([binary_closing(c, structure=np.ones(3), border_value=0) | c for c in columns.T])
+        assert np.array_equal(close_short_gaps(columns), expected)
+        heights = rng.normal(0.1, 0.05, (n, 3))
+        heights[rng.random((n, 3)) < 0.1] = np.nan
+        heights[:, 2] = np.nan
+        for column in heights.T:
+            expected = np.nanpercentile(column, 5) if not np.isnan(column).all() else np.nan
+            assert np.isclose(low_height(column), expected, rtol=0, atol=1e-15, equal_nan=True)
+        assert np.array_equal(low_height(heights), [low_height(column) for column in heights.T], equal_nan=True)
     points = rng.normal(size=(50, 4, 3))
     expected = np.linalg.norm(np.gradient(points[..., [0, 2]], axis=0), axis=-1) * 60.0
     assert np.abs(horizontal_speed(points, 60.0) - expected).max() < 1e-12

@@ -52,6 +52,7 @@ def test_planting_run_bookkeeping_matches_the_per_run_loops():
     loop over labelled runs give, on random masks (ties to the earlier frame, runs at both ends)."""
     from scipy.ndimage import label
 
+    from motion.contacts import low_and_speed
     from synthesis.feet import _nearest, held_while_low
 
     rng = np.random.default_rng(3)
@@ -63,6 +64,8 @@ def test_planting_run_bookkeeping_matches_the_per_run_loops():
         if len(on):
             assert np.array_equal(_nearest(on, n), on[np.abs(np.arange(n)[:, None] - on[None]).argmin(axis=1)])
         low = (points[:, 1] < np.percentile(points[:, 1], 5) + 0.03) & (np.abs(np.gradient(points[:, 0])) * 60 < 1.0)
+        low_slow, speed = low_and_speed(points, 60.0)
+        assert np.array_equal(low_slow & (speed < 1.0), low)
         runs, k = label(low | down)
         expected = down.copy()
         for run in range(1, k + 1):
@@ -70,7 +73,7 @@ def test_planting_run_bookkeeping_matches_the_per_run_loops():
             started = frames[down[frames]]
             if len(started):
                 expected[started[0]:frames[-1] + 1] = True
-        assert np.array_equal(held_while_low(down, points, 60.0), expected)
+        assert np.array_equal(held_while_low(down, low), expected)
 
 
 @pytest.mark.parametrize(("method", "skate_m"), [("paper", 0.01), ("gaitweb", 0.02)])
