@@ -9,18 +9,19 @@ import numpy as np
 
 from .errors import GaitwebError
 from .motion import Motion
-from .quaternions import cross, normalize_quaternions, quat_conjugate, quat_multiply
+from .quaternions import _cross, _hamilton
 
 MIN_REACH = 0.02  # m: targets nearer the hip than this are pushed out to it (the leg cannot fold flat)
 
 
 def _unit(v: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    norm = np.sqrt(np.add.reduce(v * v, axis=-1, keepdims=True))  # np.linalg.norm without its dispatch
-    return v / np.maximum(norm, 1e-12), norm[..., 0]
+    """(unit vectors, norms) of vectors given components first (3, ...)."""
+    norm = np.sqrt(v[0] * v[0] + v[1] * v[1] + v[2] * v[2])
+    return v / np.maximum(norm, 1e-12), norm
 
 
 def _angle(u: np.ndarray, v: np.ndarray) -> np.ndarray:
-    return np.arccos(np.clip(np.sum(u * v, axis=-1), -1.0, 1.0))
+    return np.arccos(np.clip(u[0] * v[0] + u[1] * v[1] + u[2] * v[2], -1.0, 1.0))
 
 
 def two_bone_ik(motion: Motion, hip: int | Sequence[int], knee: int | Sequence[int], ankle: int | Sequence[int],
@@ -39,37 +40,49 @@ def two_bone_ik(motion: Motion, hip: int | Sequence[int], knee: int | Sequence[i
         wrong = next(k for k in range(len(hips)) if sk.parents[knees[k]] != hips[k] or sk.parents[ankles[k]] != knees[k])
         raise GaitwebError(f"leg IK needs hip → knee → ankle as direct parents ({sk.names[hips[wrong]]}, "
                            f"{sk.names[knees[wrong]]}, {sk.names[ankles[wrong]]})")
-    pos = motion.world_positions()
-    a, b, c = pos[:, hips], pos[:, knees], pos[:, ankles]
-    targets = np.reshape(targets, a.shape)
-    (u_ab, u_cb, u_ac, u_at), (l_ab, l_cb, _, l_at) = _unit(np.stack([b - a, b - c, c - a, targets - a]))
+    # components first and frames last, (3 | 4, L, F), as in forward kinematics: every product below works
+    # on contiguous rows of frames instead of strided component views
+    L = len(hips)
+    pos = np.ascontiguousarray(motion.world_positions()[:, np.concatenate([hips, knees, ankles])].transpose(2, 1, 0))
+    a, b, c = pos[:, :L], pos[:, L:2 * L], pos[:, 2 * L:]
+    targets = np.reshape(targets, (a.shape[2], L, 3)).transpose(2, 1, 0)
+    (u_ab, l_ab), (u_cb, l_cb), (u_ac, _), (u_at, l_at) = (_unit(v) for v in (b - a, b - c, c - a, targets - a))
     l_at = np.clip(l_at, MIN_REACH, l_ab + l_cb - 1e-4)
-    ac_ab_0, ba_bc_0, ac_at_0 = _angle(np.stack([u_ac, -u_ab, u_ac]), np.stack([u_ab, -u_cb, u_at]))
+    ac_ab_0, ba_bc_0, ac_at_0 = _angle(u_ac, u_ab), _angle(-u_ab, -u_cb), _angle(u_ac, u_at)
     ac_ab_1 = np.arccos(np.clip((l_cb ** 2 - l_ab ** 2 - l_at ** 2) / (-2 * l_ab * l_at), -1, 1))
     ba_bc_1 = np.arccos(np.clip((l_at ** 2 - l_ab ** 2 - l_cb ** 2) / (-2 * l_ab * l_cb), -1, 1))
-    axis0, n0 = _unit(cross(u_ac, u_ab))
+    axis0, n0 = _unit(np.stack(_cross(u_ac, u_ab)))
     straight = n0 < 1e-6
-    fallback = [-1.0, 0.0, 0.0] if straight_axis is None else np.reshape(straight_axis, (len(a), -1, 3))
-    axis0[straight] = _unit(np.broadcast_to(fallback, axis0.shape))[0][straight]
-    axis1, n1 = _unit(cross(u_ac, u_at))
-    axis1[n1 < 1e-12] = axis0[n1 < 1e-12]
-    glob = motion.global_quaternions()
-    g_parent, g_hip_0, g_knee_0, g_ankle = (glob[:, j] for j in (sk.parents[hips], hips, knees, ankles))
-    turn = quat_multiply(_axis_angle(axis1, ac_at_0), _axis_angle(axis0, ac_ab_1 - ac_ab_0))
-    bent_knee = quat_multiply(_axis_angle(axis0, ba_bc_1 - ba_bc_0), g_knee_0)
-    g_hip, g_knee = np.moveaxis(quat_multiply(turn[:, :, None], np.stack([g_hip_0, bent_knee], axis=2)), 2, 0)
-    # hip, knee and ankle locals in one product: (F, L, 3, 4), each joint's new global under its parent's
+    if straight.any():
+        fallback = [-1.0, 0.0, 0.0] if straight_axis is None else np.reshape(straight_axis, (a.shape[2], -1, 3))
+        axis0[:, straight] = _unit(np.broadcast_to(fallback, (a.shape[2], L, 3)).transpose(2, 1, 0))[0][:, straight]
+    axis1, n1 = _unit(np.stack(_cross(u_ac, u_at)))
+    axis1[:, n1 < 1e-12] = axis0[:, n1 < 1e-12]
+    glob = np.ascontiguousarray(motion.global_quaternions()[:, np.concatenate([sk.parents[hips], hips, knees, ankles])]
+                                .transpose(2, 1, 0))
+    g_parent, g_hip_0, g_knee_0, g_ankle = (glob[:, k * L:(k + 1) * L] for k in range(4))
+    turn = _hamilton(_axis_angle(axis1, ac_at_0), _axis_angle(axis0, ac_ab_1 - ac_ab_0))
+    g_hip = _hamilton(turn, g_hip_0)
+    g_knee = _hamilton(turn, _hamilton(_axis_angle(axis0, ba_bc_1 - ba_bc_0), g_knee_0))
+    # hip, knee and ankle locals, each joint's new global under its parent's: (4, 3, L, F)
+    local = np.stack([np.stack(_hamilton(_conjugate(parent), joint))
+                      for parent, joint in ((g_parent, g_hip), (g_hip, g_knee), (g_knee, g_ankle))], axis=1)
+    local /= np.sqrt(local[0] * local[0] + local[1] * local[1] + local[2] * local[2] + local[3] * local[3])
+    local = local.transpose(3, 2, 1, 0)  # (F, L, 3, 4)
     joints = np.stack([hips, knees, ankles], axis=1)
-    now = np.stack([g_hip, g_knee, g_ankle], axis=2)
-    parent_now = np.stack([g_parent, g_hip, g_knee], axis=2)
-    local = normalize_quaternions(quat_multiply(quat_conjugate(parent_now), now))
     rotations = motion.rotations.copy()
     flipped = np.sum(local * rotations[:, joints], axis=-1, keepdims=True) < 0
     rotations[:, joints] = np.where(flipped, -local, local)  # the hemisphere of the input rotation
     return rotations
 
 
-def _axis_angle(axis: np.ndarray, angle: np.ndarray) -> np.ndarray:
-    """Quaternions (..., 4) turning by ``angle`` (...) about unit ``axis`` (..., 3)."""
-    half = angle[..., None] / 2
-    return np.concatenate([axis * np.sin(half), np.cos(half)], axis=-1)
+def _conjugate(q) -> tuple[np.ndarray, ...]:
+    """Components of the inverse of unit quaternions given components first."""
+    return -q[0], -q[1], -q[2], q[3]
+
+
+def _axis_angle(axis: np.ndarray, angle: np.ndarray) -> tuple[np.ndarray, ...]:
+    """Components of the quaternions turning by ``angle`` (...) about unit ``axis`` given components first (3, ...)."""
+    half = angle / 2
+    sine = np.sin(half)
+    return axis[0] * sine, axis[1] * sine, axis[2] * sine, np.cos(half)

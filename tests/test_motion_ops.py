@@ -110,6 +110,12 @@ def test_two_bone_ik_gives_what_the_scipy_form_gives():
         moved = [walk.copy(rotations=r).world_positions() for r in (ours, oracle)]
         assert np.abs(moved[0] - moved[1]).max() < 1e-12
         assert np.abs(moved[0][:, leg[2]] - walk.world_positions()[:, leg[2]]).max() > 0.01  # it did move
+    legs = np.array([walk.skeleton.require(f"{side}_hip", f"{side}_knee", f"{side}_ankle") for side in ("left", "right")])
+    targets = walk.world_positions()[:, legs[:, 2]] + np.random.default_rng(3).normal(0.0, 0.05, (walk.n_frames, 2, 3))
+    both = two_bone_ik(walk, *legs.T, targets)  # both legs in one call: each as the oracle solves it alone
+    for k, leg in enumerate(legs):
+        oracle = scipy_two_bone_ik(walk, *leg, targets[:, k])
+        assert np.abs(np.abs(np.sum(both[:, leg] * oracle[:, leg], axis=-1)) - 1.0).max() < 1e-12
 
 
 def test_contacts_and_the_flat_foot_of_a_walk():
