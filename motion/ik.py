@@ -9,7 +9,7 @@ import numpy as np
 
 from .errors import GaitwebError
 from .motion import Motion
-from .quaternions import _cross, _hamilton
+from .quaternions import _cross, _hamilton, normalize_quaternions
 
 MIN_REACH = 0.02  # m: targets nearer the hip than this are pushed out to it (the leg cannot fold flat)
 
@@ -67,8 +67,7 @@ def two_bone_ik(motion: Motion, hip: int | Sequence[int], knee: int | Sequence[i
     # hip, knee and ankle locals, each joint's new global under its parent's: (4, 3, L, F)
     local = np.stack([np.stack(_hamilton(_conjugate(parent), joint))
                       for parent, joint in ((g_parent, g_hip), (g_hip, g_knee), (g_knee, g_ankle))], axis=1)
-    local /= np.sqrt(local[0] * local[0] + local[1] * local[1] + local[2] * local[2] + local[3] * local[3])
-    local = local.transpose(3, 2, 1, 0)  # (F, L, 3, 4)
+    local = normalize_quaternions(np.ascontiguousarray(local.transpose(3, 2, 1, 0)))  # (F, L, 3, 4), as stored
     joints = np.stack([hips, knees, ankles], axis=1)
     rotations = motion.rotations.copy()
     flipped = np.sum(local * rotations[:, joints], axis=-1, keepdims=True) < 0
