@@ -25,7 +25,8 @@ def _angle(u: np.ndarray, v: np.ndarray) -> np.ndarray:
 
 
 def two_bone_ik(motion: Motion, hip: int | Sequence[int], knee: int | Sequence[int], ankle: int | Sequence[int],
-                targets: np.ndarray, straight_axis: np.ndarray | None = None) -> np.ndarray:
+                targets: np.ndarray, straight_axis: np.ndarray | None = None,
+                kinematics: tuple[np.ndarray, np.ndarray] | None = None) -> np.ndarray:
     """Local rotations (F, J, 4) with hip and knee turned so the ankle reaches ``targets`` (F, 3) where
     reachable (else as near as the leg's length allows); the ankle keeps its world orientation. Given L legs
     (``hip``, ``knee``, ``ankle`` sequences, ``targets`` (F, L, 3)), all are solved in one pass: the legs are
@@ -33,7 +34,9 @@ def two_bone_ik(motion: Motion, hip: int | Sequence[int], knee: int | Sequence[i
 
     The knee bends in its own plane (hip, knee, ankle); where the leg is straight that plane is undefined and
     the knee bends about ``straight_axis`` (F, 3) or (F, L, 3): the body's right (minus its lateral axis)
-    bends it forward (default: world −X, the right of a walker facing +Z)."""
+    bends it forward (default: world −X, the right of a walker facing +Z). It works on the motion's forward
+    kinematics, or on ``kinematics`` (its global quaternions (F, J, 4), world positions (F, J, 3)) where
+    the caller has them."""
     sk = motion.skeleton
     hips, knees, ankles = (np.atleast_1d(np.asarray(j, dtype=np.int64)) for j in (hip, knee, ankle))
     if np.any(sk.parents[knees] != hips) or np.any(sk.parents[ankles] != knees):
@@ -43,7 +46,8 @@ def two_bone_ik(motion: Motion, hip: int | Sequence[int], knee: int | Sequence[i
     # components first and frames last, (3 | 4, L, F), as in forward kinematics: every product below works
     # on contiguous rows of frames instead of strided component views
     L = len(hips)
-    pos = np.ascontiguousarray(motion.world_positions()[:, np.concatenate([hips, knees, ankles])].transpose(2, 1, 0))
+    glob, pos = kinematics if kinematics is not None else (motion.global_quaternions(), motion.world_positions())
+    pos = np.ascontiguousarray(pos[:, np.concatenate([hips, knees, ankles])].transpose(2, 1, 0))
     a, b, c = pos[:, :L], pos[:, L:2 * L], pos[:, 2 * L:]
     targets = np.reshape(targets, (a.shape[2], L, 3)).transpose(2, 1, 0)
     (u_ab, l_ab), (u_cb, l_cb), (u_ac, _), (u_at, l_at) = (_unit(v) for v in (b - a, b - c, c - a, targets - a))
@@ -58,7 +62,7 @@ def two_bone_ik(motion: Motion, hip: int | Sequence[int], knee: int | Sequence[i
         axis0[:, straight] = _unit(np.broadcast_to(fallback, (a.shape[2], L, 3)).transpose(2, 1, 0))[0][:, straight]
     axis1, n1 = _unit(np.stack(_cross(u_ac, u_at)))
     axis1[:, n1 < 1e-12] = axis0[:, n1 < 1e-12]
-    glob = np.ascontiguousarray(motion.global_quaternions()[:, np.concatenate([sk.parents[hips], hips, knees, ankles])]
+    glob = np.ascontiguousarray(glob[:, np.concatenate([sk.parents[hips], hips, knees, ankles])]
                                 .transpose(2, 1, 0))
     g_parent, g_hip_0, g_knee_0, g_ankle = (glob[:, k * L:(k + 1) * L] for k in range(4))
     turn = _hamilton(_axis_angle(axis1, ac_at_0), _axis_angle(axis0, ac_ab_1 - ac_ab_0))

@@ -27,6 +27,7 @@ from motion.contacts import (
     low_and_speed,
 )
 from motion.ik import two_bone_ik
+from motion.quaternions import forward_chain, normalize_quaternions
 
 FADE_S = 0.1
 PLANT_PASSES = 2
@@ -166,22 +167,64 @@ def on_floor(motion: Motion) -> Motion:
     return motion.moved(np.array([0.0, clearance - float(np.percentile(lowest, 5)), 0.0]))
 
 
+Kinematics = tuple[np.ndarray, np.ndarray]
+"""A motion's global joint quaternions (F, J, 4) and world positions (F, J, 3)."""
+
+
 def plant_feet(motion: Motion, height_tol: float = HEIGHT_TOL, speed_tol: float = SPEED_TOL,
                passes: int = PLANT_PASSES) -> Motion:
     """The motion with its stance feet pinned by leg IK (rotational motions with hips, knees, ankles).
     Each pass detects contacts on the previous pass's result, so the second also holds the frames that the
-    first slowed into contact around lift-off (where a blend of unlike walks would otherwise slip)."""
-    for _ in range(passes):
-        motion = _plant_once(motion, height_tol, speed_tol)
+    first slowed into contact around lift-off (where a blend of unlike walks would otherwise slip). Only
+    the legs move, so a pass hands the next its kinematics with the legs redone, not a whole forward
+    kinematics pass."""
+    kinematics = None
+    for k in range(passes):
+        planted = _plant_once(motion, height_tol, speed_tol, kinematics)
+        if k + 1 < passes:
+            kinematics = _legs_moved(planted, kinematics or (motion.global_quaternions(), motion.world_positions()))
+        motion = planted
     return motion
 
 
-def _plant_once(motion: Motion, height_tol: float, speed_tol: float) -> Motion:
-    """One planting pass; the legs are independent chains below the pelvis, so both are solved from one
-    forward kinematics pass, in one IK call."""
+def _legs_moved(planted: Motion, kinematics: Kinematics) -> Kinematics:
+    """The kinematics of a planting from those of the motion it planted: only the hips and the joints
+    below them are redone, by the forward kinematics of that part of the hierarchy hung from an unturned
+    root at the origin, under which the hips' parents carry their world poses; every figure is the one a
+    whole forward kinematics pass gives, bit for bit."""
+    sk = planted.skeleton
+    hips = [sk.canonical[f"{side}_hip"] for side in SIDES if f"{side}_hip" in sk.canonical]
+    below = np.zeros(sk.n_joints, dtype=bool)
+    below[hips] = True
+    for level in sk.levels:
+        below[level] |= below[sk.parents[level]]
+    anchors = np.unique(sk.parents[hips])
+    levels = [level[below[level]] for level in sk.levels if below[level].any()]  # parents before children
+    legs = np.concatenate(levels)
+    where = np.zeros(sk.n_joints, dtype=np.int64)
+    where[np.concatenate([anchors, legs])] = np.arange(1, len(anchors) + len(legs) + 1)
+    glob, positions = kinematics
+    F = len(glob)
+    local = np.concatenate([np.broadcast_to([0.0, 0.0, 0.0, 1.0], (F, 1, 4)), glob[:, anchors],
+                            normalize_quaternions(planted.rotations[:, legs])], axis=1)
+    offsets = sk.offsets[legs] if planted.local_translations is None else planted.local_translations[:, legs]
+    offsets = np.concatenate([np.zeros((F, 1, 3)), positions[:, anchors], np.broadcast_to(offsets, (F, len(legs), 3))],
+                             axis=1)
+    parents = np.concatenate([[-1], np.zeros(len(anchors), dtype=np.int64), where[sk.parents[legs]]])
+    leg_glob, leg_pos = forward_chain(parents, [where[anchors], *(where[level] for level in levels)], local,
+                                      offsets, np.zeros((F, 3)))
+    glob, positions = glob.copy(), positions.copy()
+    glob[:, legs], positions[:, legs] = leg_glob[:, len(anchors) + 1:], leg_pos[:, len(anchors) + 1:]
+    return glob, positions
+
+
+def _plant_once(motion: Motion, height_tol: float, speed_tol: float, kinematics: Kinematics | None = None) -> Motion:
+    """One planting pass, on the motion's kinematics (given, or its forward kinematics); the legs are
+    independent chains below the pelvis, so both are solved in one IK call."""
     sk = motion.skeleton
     index = foot_points(sk)
-    positions = motion.world_positions()
+    kinematics = kinematics or (motion.global_quaternions(), motion.world_positions())
+    positions = kinematics[1]
     sides = [side for side in SIDES if sk.has(f"{side}_hip", f"{side}_knee", f"{side}_ankle")]
     legs = [sk.require(f"{side}_hip", f"{side}_knee", f"{side}_ankle") for side in sides]
     column = {key: k for k, key in enumerate(index)}  # every foot point's contacts in one pass
@@ -197,7 +240,8 @@ def _plant_once(motion: Motion, height_tol: float, speed_tol: float) -> Motion:
     active = [np.flatnonzero(weights > 0) for _, weights in pins]
     if not any(len(frames) for frames in active):
         return motion
-    solved = two_bone_ik(motion, *np.transpose(legs), np.stack([targets for targets, _ in pins], axis=1))
+    solved = two_bone_ik(motion, *np.transpose(legs), np.stack([targets for targets, _ in pins], axis=1),
+                         kinematics=kinematics)
     rotations = motion.rotations.copy()
     for leg, frames in zip(legs, active, strict=True):
         rotations[np.ix_(frames, leg)] = solved[np.ix_(frames, leg)]

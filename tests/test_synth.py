@@ -442,3 +442,19 @@ def test_a_trained_robust_curves_model_is_taken_by_synthesis(population, tmp_pat
     assert X.shape == (len(database), 55) and np.isfinite(X).all()
     _, report = synthesize(held_out[0], database, model, quality=False)
     assert report["model"]["descriptor_kind"] == "robust-curves"
+
+
+def test_planting_hands_the_next_pass_the_kinematics_of_its_result():
+    """A planting pass's result gets its kinematics by redoing the legs only: bit for bit what a whole
+    forward kinematics pass gives, and the two passes plant as two passes on fresh motions do."""
+    from synthesis.feet import _legs_moved, _plant_once, plant_feet
+
+    walk = generate_walker(7, duration_s=2.0)
+    walk = walk.copy(root_positions=walk.root_positions + np.array([0.0, 0.0, 0.3]) * walk.times[:, None])  # skating
+    planted = _plant_once(walk, 0.03, 0.5)
+    assert not np.array_equal(planted.rotations, walk.rotations)
+    glob, positions = _legs_moved(planted, (walk.global_quaternions(), walk.world_positions()))
+    assert np.array_equal(glob, planted.global_quaternions())
+    assert np.array_equal(positions, planted.world_positions())
+    twice = _plant_once(planted.copy(), 0.03, 0.5)
+    assert np.array_equal(plant_feet(walk, 0.03, 0.5, passes=2).rotations, twice.rotations)
