@@ -446,13 +446,15 @@ def jerk(motion: Motion) -> float:
 
 def output_figures(motion: Motion) -> np.ndarray:
     """The descriptor and the extra figures (32,) of a looped synthesized motion over its known cycles; of
-    one cycle, its own row (the mean over cycles would only add scipy's circular mean of one value)."""
+    one cycle, its own rows (the mean and the median over cycles would only add scipy's circular mean and
+    numpy's median of one value)."""
     per_cycle = motion.meta["cycle_frames"]
     known = [SimpleCycle("left", s, s + per_cycle) for s in range(0, motion.n_frames - per_cycle, per_cycle)]
     legs = motion.skeleton.leg_length()
     rows = describe_cycles(motion, cycles=known)
     descriptor = rows[0] if len(rows) == 1 else mean_descriptor(rows)
-    return np.concatenate([descriptor, np.median(motion_figures(motion, known, legs), axis=0)])
+    figures = motion_figures(motion, known, legs)
+    return np.concatenate([descriptor, figures[0] if len(figures) == 1 else np.median(figures, axis=0)])
 
 
 def output_features(motion: Motion) -> np.ndarray:
