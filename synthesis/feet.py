@@ -142,12 +142,10 @@ def stance_velocity_correction(motion: Motion, height_tol: float = HEIGHT_TOL,
     """Horizontal root velocity change (F, 3), m/s, that would stop the feet that are down: minus the mean
     velocity of the down foot points, smoothed over ``FADE_S``, zero on frames with no foot down. Adding
     it makes the body travel as far as its stance legs carry it, so IK only has residuals to fix."""
-    positions = motion.world_positions()
-    velocity = np.gradient(positions, axis=0) * motion.fps
-    points = list(foot_points(motion.skeleton).values())
-    down = contact_mask(positions[:, points], motion.fps, height_tol, speed_tol)  # (F, points)
+    feet = motion.world_positions()[:, list(foot_points(motion.skeleton).values())]
+    down = contact_mask(feet, motion.fps, height_tol, speed_tol)  # (F, points)
     count = down.sum(axis=1)
-    total = -np.where(down[..., None], velocity[:, points], 0.0).sum(axis=1)
+    total = -np.where(down[..., None], np.gradient(feet, axis=0) * motion.fps, 0.0).sum(axis=1)
     correction = np.where(count[:, None] > 0, total / np.maximum(count, 1)[:, None], 0.0)
     correction[:, 1] = 0.0
     return gaussian_filter1d(correction, sigma=FADE_S * motion.fps / 2, axis=0, mode="nearest")
