@@ -50,7 +50,7 @@ from .blend import blend_arrays, inverse_distance_weights
 from .cycle import PhaseCycle
 from .database import GaitDatabase, descriptor_distances, descriptor_scale, nearest, pairwise_distances
 from .edit import Envelope, edit_cycle
-from .feet import HEIGHT_TOL, foot_skate, on_floor, plant_feet, stance_velocity_correction
+from .feet import HEIGHT_TOL, foot_skate, on_floor, plant_feet_at, stance_velocity_correction
 from .fidelity import query_fidelity
 from .figures import database_figures, motion_figures
 from .fit import (
@@ -388,8 +388,7 @@ def looped_motion(cycle: PhaseCycle, n_cycles: int, fps: float = OUTPUT_FPS) -> 
     rot3, root3 = _tiled(rotations, root[:-1], stride, 3, closing_frame=True)
     unplanted = three.copy(rotations=rot3, root_positions=root3)
     planting = "planted"
-    for height_tol in (HEIGHT_TOL, HEIGHT_TOL / 2):
-        planted = plant_feet(unplanted, height_tol=height_tol)
+    for planted in plant_feet_at(unplanted, (HEIGHT_TOL, HEIGHT_TOL / 2)):  # the first that keeps the thighs
         if thigh_change(unplanted, planted, middle) <= MAX_PLANTING_CHANGE:
             break
     else:  # leg IK would walk another gait (a low-swinging foot taken for a stance): keep the corrected root only
