@@ -12,21 +12,24 @@ orientation, and the correction fades in and out over a few frames around each i
 
 from __future__ import annotations
 
+from collections.abc import Sequence
+
 import numpy as np
-from scipy.ndimage import binary_closing, gaussian_filter1d
+from scipy.ndimage import gaussian_filter1d
 
 from motion import Motion
 from motion.contacts import (
     HEIGHT_TOL,
     SIDES,
     SPEED_TOL,
+    close_short_gaps,
     contact_mask,
     contacts,
     foot_points,
-    horizontal_speed,
-    low_height,
+    low_and_speed,
 )
 from motion.ik import two_bone_ik
+from motion.quaternions import forward_chain, normalize_quaternions
 
 FADE_S = 0.1
 PLANT_PASSES = 2
@@ -81,13 +84,10 @@ def _runs(mask: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return np.flatnonzero(begins), np.where(mask, np.cumsum(begins) - 1, -1)
 
 
-def held_while_low(down: np.ndarray, points: np.ndarray, fps: float, height_tol: float = HEIGHT_TOL,
-                   speed_tol: float = SPEED_TOL) -> np.ndarray:
-    """A contact mask extended over the low, not yet swinging frames that follow it: once down, a foot
-    point stays down until it rises or clearly swings (twice ``speed_tol``), so a blended foot that slides
-    before lift-off is held rather than released at floor level."""
-    lingering = (points[:, 1] < low_height(points[:, 1]) + height_tol) & \
-        (horizontal_speed(points, fps) < 2 * speed_tol)
+def held_while_low(down: np.ndarray, lingering: np.ndarray) -> np.ndarray:
+    """A contact mask (F,) extended over the ``lingering`` frames (F,: low, and slower than twice the
+    contact speed) that follow it: once down, a foot point stays down until it rises or clearly swings, so a
+    blended foot that slides before lift-off is held rather than released at floor level."""
     within = lingering | down
     begins, run = _runs(within)
     seen = np.cumsum(down)
@@ -97,24 +97,19 @@ def held_while_low(down: np.ndarray, points: np.ndarray, fps: float, height_tol:
     return held
 
 
-def _pin_targets(positions: np.ndarray, motion: Motion, side: str, index: dict,
-                 height_tol: float, speed_tol: float) -> tuple[np.ndarray, np.ndarray]:
-    """Ankle targets (F, 3) and their weights (F,) for one leg.
+def _pin_targets(positions: np.ndarray, fps: float, ankle: int, toe: int | None, ankle_down: np.ndarray,
+                 toe_down: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Ankle targets (F, 3) and their weights (F,) for one leg, from its ankle's contact frames and its
+    toe's (held while low, :func:`held_while_low`; none set where there is no toe).
 
     A stance is the union of the ankle's and the toe's contact frames (short gaps closed). While only the
     heel is down the ankle is held where it touched down; from the first frame the toe is down the toe is
     held where it lands (given the held heel) until it rises or swings. Around a stance the correction offset fades out while the
     foot keeps its own velocity, so lift-off and touch-down are not dragged. The vertical stays as blended.
     Every stance is anchored at once, by run bookkeeping over the frames."""
-    F = motion.n_frames
-    n_fade = max(1, int(round(FADE_S * motion.fps)))
-    ankle = index[(side, "ankle")]
-    toe = index.get((side, "toe"))
-    down = {point: contact_mask(positions[:, j], motion.fps, height_tol, speed_tol)
-            for point, j in (("ankle", ankle), ("toe", toe)) if j is not None}
-    toe_down = held_while_low(down["toe"], positions[:, toe], motion.fps, height_tol, speed_tol) if toe is not None else np.zeros(F, dtype=bool)
-    stance = binary_closing(down["ankle"] | toe_down, structure=np.ones(2 * n_fade + 1), border_value=0)
-    stance |= down["ankle"] | toe_down
+    F = len(positions)
+    n_fade = max(1, int(round(FADE_S * fps)))
+    stance = close_short_gaps(ankle_down | toe_down, reach=n_fade)
     if not stance.any():
         return positions[:, ankle].copy(), np.zeros(F)
     begins, run = _runs(stance)
@@ -149,14 +144,10 @@ def stance_velocity_correction(motion: Motion, height_tol: float = HEIGHT_TOL,
     """Horizontal root velocity change (F, 3), m/s, that would stop the feet that are down: minus the mean
     velocity of the down foot points, smoothed over ``FADE_S``, zero on frames with no foot down. Adding
     it makes the body travel as far as its stance legs carry it, so IK only has residuals to fix."""
-    positions = motion.world_positions()
-    velocity = np.gradient(positions, axis=0) * motion.fps
-    total = np.zeros((motion.n_frames, 3))
-    count = np.zeros(motion.n_frames)
-    for (_, _), j in foot_points(motion.skeleton).items():
-        down = contact_mask(positions[:, j], motion.fps, height_tol, speed_tol)
-        total[down] -= velocity[down, j]
-        count += down
+    feet = motion.world_positions()[:, list(foot_points(motion.skeleton).values())]
+    down = contact_mask(feet, motion.fps, height_tol, speed_tol)  # (F, points)
+    count = down.sum(axis=1)
+    total = -np.where(down[..., None], np.gradient(feet, axis=0) * motion.fps, 0.0).sum(axis=1)
     correction = np.where(count[:, None] > 0, total / np.maximum(count, 1)[:, None], 0.0)
     correction[:, 1] = 0.0
     return gaussian_filter1d(correction, sigma=FADE_S * motion.fps / 2, axis=0, mode="nearest")
@@ -176,30 +167,100 @@ def on_floor(motion: Motion) -> Motion:
     return motion.moved(np.array([0.0, clearance - float(np.percentile(lowest, 5)), 0.0]))
 
 
+Kinematics = tuple[np.ndarray, np.ndarray]
+"""A motion's global joint quaternions (F, J, 4) and world positions (F, J, 3)."""
+
+
 def plant_feet(motion: Motion, height_tol: float = HEIGHT_TOL, speed_tol: float = SPEED_TOL,
                passes: int = PLANT_PASSES) -> Motion:
     """The motion with its stance feet pinned by leg IK (rotational motions with hips, knees, ankles).
     Each pass detects contacts on the previous pass's result, so the second also holds the frames that the
-    first slowed into contact around lift-off (where a blend of unlike walks would otherwise slip)."""
-    for _ in range(passes):
-        motion = _plant_once(motion, height_tol, speed_tol)
-    return motion
+    first slowed into contact around lift-off (where a blend of unlike walks would otherwise slip). Only
+    the legs move, so a pass hands the next its kinematics with the legs redone, not a whole forward
+    kinematics pass."""
+    return plant_feet_at(motion, [height_tol], speed_tol, passes)[0]
 
 
-def _plant_once(motion: Motion, height_tol: float, speed_tol: float) -> Motion:
-    """One planting pass; the legs are independent chains below the pelvis, so both are solved from one
-    forward kinematics pass, in one IK call."""
+def plant_feet_at(motion: Motion, height_tols: Sequence[float], speed_tol: float = SPEED_TOL,
+                  passes: int = PLANT_PASSES) -> list[Motion]:
+    """:func:`plant_feet` at each of several contact height tolerances, the plantings run as one on their
+    frames end to end: each pass makes one IK call and one kinematics update for all, at about the cost of
+    one (every frame is solved on its own, so each planting is the one made alone, bit for bit)."""
+    n, F = len(height_tols), motion.n_frames
+
+    def tiled(a: np.ndarray | None) -> np.ndarray | None:
+        return None if a is None else np.concatenate([a] * n)
+
+    stacked = Motion(motion.skeleton, motion.fps, rotations=tiled(motion.rotations),
+                     root_positions=tiled(motion.root_positions), local_translations=tiled(motion.local_translations))
+    kinematics = tiled(motion.global_quaternions()), tiled(motion.world_positions())
+    for k in range(passes):
+        stacked = _plant_once(stacked, height_tols, speed_tol, kinematics)
+        if k + 1 < passes:
+            kinematics = _legs_moved(stacked, kinematics)
+    return [motion.copy(rotations=stacked.rotations[i * F:(i + 1) * F]) for i in range(n)]
+
+
+def _legs_moved(planted: Motion, kinematics: Kinematics) -> Kinematics:
+    """The kinematics of a planting from those of the motion it planted: only the hips and the joints
+    below them are redone, by the forward kinematics of that part of the hierarchy hung from an unturned
+    root at the origin, under which the hips' parents carry their world poses; every figure is the one a
+    whole forward kinematics pass gives, bit for bit."""
+    sk = planted.skeleton
+    hips = [sk.canonical[f"{side}_hip"] for side in SIDES if f"{side}_hip" in sk.canonical]
+    below = np.zeros(sk.n_joints, dtype=bool)
+    below[hips] = True
+    for level in sk.levels:
+        below[level] |= below[sk.parents[level]]
+    anchors = np.unique(sk.parents[hips])
+    levels = [level[below[level]] for level in sk.levels if below[level].any()]  # parents before children
+    legs = np.concatenate(levels)
+    where = np.zeros(sk.n_joints, dtype=np.int64)
+    where[np.concatenate([anchors, legs])] = np.arange(1, len(anchors) + len(legs) + 1)
+    glob, positions = kinematics
+    F = len(glob)
+    local = np.concatenate([np.broadcast_to([0.0, 0.0, 0.0, 1.0], (F, 1, 4)), glob[:, anchors],
+                            normalize_quaternions(planted.rotations[:, legs])], axis=1)
+    offsets = sk.offsets[legs] if planted.local_translations is None else planted.local_translations[:, legs]
+    offsets = np.concatenate([np.zeros((F, 1, 3)), positions[:, anchors], np.broadcast_to(offsets, (F, len(legs), 3))],
+                             axis=1)
+    parents = np.concatenate([[-1], np.zeros(len(anchors), dtype=np.int64), where[sk.parents[legs]]])
+    leg_glob, leg_pos = forward_chain(parents, [where[anchors], *(where[level] for level in levels)], local,
+                                      offsets, np.zeros((F, 3)))
+    glob, positions = glob.copy(), positions.copy()
+    glob[:, legs], positions[:, legs] = leg_glob[:, len(anchors) + 1:], leg_pos[:, len(anchors) + 1:]
+    return glob, positions
+
+
+def _plant_once(motion: Motion, height_tols: Sequence[float], speed_tol: float, kinematics: Kinematics) -> Motion:
+    """One planting pass of plantings end to end (one per height tolerance, equally long), on their
+    kinematics; the legs are independent chains below the pelvis and the frames independent, so every leg
+    of every planting is solved in one IK call."""
     sk = motion.skeleton
-    index = foot_points(motion.skeleton)
-    positions = motion.world_positions()
+    index = foot_points(sk)
     sides = [side for side in SIDES if sk.has(f"{side}_hip", f"{side}_knee", f"{side}_ankle")]
     legs = [sk.require(f"{side}_hip", f"{side}_knee", f"{side}_ankle") for side in sides]
-    pins = [_pin_targets(positions, motion, side, index, height_tol, speed_tol) for side in sides]
-    active = [np.flatnonzero(weights > 0) for _, weights in pins]
-    if not any(len(frames) for frames in active):
+    column = {key: k for k, key in enumerate(index)}  # every foot point's contacts in one pass
+    F = motion.n_frames // len(height_tols)
+    targets = np.empty((motion.n_frames, len(legs), 3))
+    active: list[list[np.ndarray]] = [[] for _ in legs]
+    for i, height_tol in enumerate(height_tols):
+        part = slice(i * F, (i + 1) * F)
+        positions = kinematics[1][part]
+        low, speed = low_and_speed(positions[:, list(index.values())], motion.fps, height_tol)
+        down = close_short_gaps(low & (speed < speed_tol))
+        lingering = low & (speed < 2 * speed_tol)
+        for k, side in enumerate(sides):
+            toe = column.get((side, "toe"))
+            toe_down = np.zeros(F, dtype=bool) if toe is None else held_while_low(down[:, toe], lingering[:, toe])
+            targets[part, k], weights = _pin_targets(positions, motion.fps, index[(side, "ankle")],
+                                                     index.get((side, "toe")), down[:, column[(side, "ankle")]], toe_down)
+            active[k].append(i * F + np.flatnonzero(weights > 0))
+    frames_of = [np.concatenate(frames) for frames in active]
+    if not any(len(frames) for frames in frames_of):
         return motion
-    solved = two_bone_ik(motion, *np.transpose(legs), np.stack([targets for targets, _ in pins], axis=1))
+    solved = two_bone_ik(motion, *np.transpose(legs), targets, kinematics=kinematics)
     rotations = motion.rotations.copy()
-    for leg, frames in zip(legs, active, strict=True):
+    for leg, frames in zip(legs, frames_of, strict=True):
         rotations[np.ix_(frames, leg)] = solved[np.ix_(frames, leg)]
     return motion.copy(rotations=rotations)

@@ -52,6 +52,7 @@ def test_planting_run_bookkeeping_matches_the_per_run_loops():
     loop over labelled runs give, on random masks (ties to the earlier frame, runs at both ends)."""
     from scipy.ndimage import label
 
+    from motion.contacts import low_and_speed
     from synthesis.feet import _nearest, held_while_low
 
     rng = np.random.default_rng(3)
@@ -63,6 +64,8 @@ def test_planting_run_bookkeeping_matches_the_per_run_loops():
         if len(on):
             assert np.array_equal(_nearest(on, n), on[np.abs(np.arange(n)[:, None] - on[None]).argmin(axis=1)])
         low = (points[:, 1] < np.percentile(points[:, 1], 5) + 0.03) & (np.abs(np.gradient(points[:, 0])) * 60 < 1.0)
+        low_slow, speed = low_and_speed(points, 60.0)
+        assert np.array_equal(low_slow & (speed < 1.0), low)
         runs, k = label(low | down)
         expected = down.copy()
         for run in range(1, k + 1):
@@ -70,7 +73,7 @@ def test_planting_run_bookkeeping_matches_the_per_run_loops():
             started = frames[down[frames]]
             if len(started):
                 expected[started[0]:frames[-1] + 1] = True
-        assert np.array_equal(held_while_low(down, points, 60.0), expected)
+        assert np.array_equal(held_while_low(down, low), expected)
 
 
 @pytest.mark.parametrize(("method", "skate_m"), [("paper", 0.01), ("gaitweb", 0.02)])
@@ -439,3 +442,28 @@ def test_a_trained_robust_curves_model_is_taken_by_synthesis(population, tmp_pat
     assert X.shape == (len(database), 55) and np.isfinite(X).all()
     _, report = synthesize(held_out[0], database, model, quality=False)
     assert report["model"]["descriptor_kind"] == "robust-curves"
+
+
+def test_planting_hands_the_next_pass_the_kinematics_of_its_result():
+    """A planting pass's result gets its kinematics by redoing the legs only: bit for bit what a whole
+    forward kinematics pass gives; two passes plant as two passes on fresh motions do, and plantings at
+    several tolerances run end to end plant as each does alone."""
+    from synthesis.feet import _legs_moved, _plant_once, plant_feet, plant_feet_at
+
+    walk = generate_walker(7, duration_s=2.0)
+    walk = walk.copy(root_positions=walk.root_positions + np.array([0.0, 0.0, 0.3]) * walk.times[:, None])  # skating
+
+    def fresh_pass(motion, height_tol):
+        return _plant_once(motion, [height_tol], 0.5, (motion.global_quaternions(), motion.world_positions()))
+
+    planted = fresh_pass(walk, 0.03)
+    assert not np.array_equal(planted.rotations, walk.rotations)
+    glob, positions = _legs_moved(planted, (walk.global_quaternions(), walk.world_positions()))
+    assert np.array_equal(glob, planted.global_quaternions())
+    assert np.array_equal(positions, planted.world_positions())
+    both = plant_feet_at(walk, [0.03, 0.015], 0.5, passes=2)
+    for height_tol, at in zip((0.03, 0.015), both, strict=True):
+        twice = fresh_pass(fresh_pass(walk, height_tol), height_tol)
+        assert np.array_equal(at.rotations, twice.rotations)
+        assert np.array_equal(plant_feet(walk, height_tol, 0.5, passes=2).rotations, twice.rotations)
+    assert not np.array_equal(both[0].rotations, both[1].rotations)
