@@ -758,9 +758,11 @@ def test_fuzz_damaged_recordings_run_the_whole_pipeline_cleanly(seed, frames, no
 
 def test_numpys_table_reader_gives_what_pandas_gives(shared_data, tmp_path, monkeypatch):
     """The fast path (numpy's loadtxt) against the pandas path it sits in front of, on every real file and on
-    a table with empty cells (which loadtxt refuses, so pandas reads it)."""
+    a table with empty cells (which loadtxt refuses, so pandas reads it); the plain-decimal path in front of
+    both is off here (tested below)."""
     import motion.formats.kinect as kinect
 
+    monkeypatch.setattr(kinect, "_plain_decimals", lambda *args: None)
     files = [p for p in kinect_files(shared_data) if p.suffix == ".csv"][:6]
     text = open(files[0]).read().splitlines()
     header, *rows = text
@@ -785,3 +787,58 @@ def test_numpys_table_reader_gives_what_pandas_gives(shared_data, tmp_path, monk
             assert np.array_equal(a.positions, b.positions, equal_nan=True)
             assert a.warnings == b.warnings and a.fps == b.fps
     assert kinect._loadtxt([header.replace(",", ";")], ",", [0]) is None  # not a number: left to pandas
+
+
+def _bits(table: np.ndarray) -> np.ndarray:
+    return np.ascontiguousarray(table, dtype=np.float64).view(np.int64)
+
+
+def test_plain_decimal_reader_gives_loadtxts_doubles(shared_data):
+    """The integer-then-divide reader returns the very doubles numpy's loadtxt (strtod) returns, signed
+    zeros included, on every real CSV table it accepts."""
+    import motion.formats.kinect as kinect
+
+    accepted = 0
+    for path in [p for p in kinect_files(shared_data) if p.suffix == ".csv"][:6]:
+        header, *rows = [line for line in open(path).read().splitlines() if line.strip()]
+        n = header.count(",") + 1
+        plain = kinect._plain_decimals(rows, ",", n)
+        if plain is not None:
+            accepted += 1
+            assert np.array_equal(_bits(plain), _bits(kinect._loadtxt(rows, ",", list(range(n)))))
+    assert accepted
+
+
+@settings(max_examples=60, deadline=None)
+@given(
+    st.lists(
+        st.tuples(st.booleans(), st.integers(0, 10**15 - 1), st.integers(0, 15)), min_size=6, max_size=60
+    ).filter(lambda cells: len(cells) % 3 == 0),
+    st.sampled_from([",", ";", "\t"]),
+)
+def test_plain_decimal_reader_rounds_like_strtod(cells, delimiter):
+    """Random plain decimals up to 15 digits, any point position and sign, read bit for bit as loadtxt."""
+    import motion.formats.kinect as kinect
+
+    text = []
+    for negative, mantissa, decimals in cells:
+        digits = str(mantissa).zfill(decimals + 1)[-15:]
+        decimals = min(decimals, len(digits))
+        whole, fraction = digits[: len(digits) - decimals], digits[len(digits) - decimals :]
+        text.append(("-" if negative else "") + whole + ("." + fraction if decimals else ""))
+    lines = [delimiter.join(text[i : i + 3]) for i in range(0, len(text), 3)]
+    plain = kinect._plain_decimals(lines, delimiter, 3)
+    assert plain is not None
+    assert np.array_equal(_bits(plain), _bits(kinect._loadtxt(lines, delimiter, [0, 1, 2])))
+
+
+@pytest.mark.parametrize(
+    "row",
+    ["1,", "1,-", "1,.", "1,2.3.4", "1,2-3", "1,--3", "1,1234567890123456", "1,nan", "1, 2", "1,+2", "1,1e3",
+     "1,\u00e9"],
+)
+def test_plain_decimal_reader_leaves_other_cells_to_loadtxt(row):
+    """Anything but optional minus, digits and one point (empty, NaN, exponent, space, 16 digits) is None."""
+    import motion.formats.kinect as kinect
+
+    assert kinect._plain_decimals(["5,6", row], ",", 2) is None

@@ -257,6 +257,9 @@ def _table_values(
             for _, line in body
         ]
         if all(line.count(delimiter) == expected for line in lines):
+            table = _plain_decimals(lines, delimiter, len(header))
+            if table is not None:
+                return table[:, needed]
             table = _loadtxt(lines, delimiter, needed)
             if table is not None and len(table) == len(body) and not np.isinf(table).any():
                 return table
@@ -286,6 +289,45 @@ def _table_values(
             raise MotionFormatError(f"row has {len(row)} cells but the header has {len(header)}", path, n)
         rows.append(row)
     return _numeric(rows, [n for n, _ in body], needed, header, path)
+
+
+#: Powers of ten that are exact doubles, by exponent (a plain decimal of at most 15 digits divides by one).
+_POW10 = 10.0 ** np.arange(16)
+
+
+def _plain_decimals(lines: list[str], delimiter: str, n_columns: int) -> np.ndarray | None:
+    """The table (rows, ``n_columns``) when every cell is a plain decimal (an optional leading ``-``, at most
+    one ``.``, 1 to 15 digits), else None (loadtxt and the slower paths take it).
+
+    The cell's digits are read as one integer m by numpy's integer reader and divided by 10**k, k digits
+    after the point: m < 2**53 and 10**k are exact doubles and IEEE division rounds correctly, so this is
+    the double strtod (and so loadtxt) gives, at a third of loadtxt's cost (integers, not floats, parsed).
+    """
+    data = ("\n".join(lines) + "\n").encode()
+    if data.translate(None, b"0123456789.-\n" + delimiter.encode()):
+        return None
+    u = np.frombuffer(data, np.uint8)
+    ends = np.flatnonzero((u == ord(delimiter)) | (u == 10))  # the byte after each cell
+    if len(ends) != len(lines) * n_columns:
+        return None
+    starts = np.concatenate(([0], ends[:-1] + 1))
+    dots = np.flatnonzero(u == 46)
+    dot_cells = np.searchsorted(ends, dots)
+    minus = np.flatnonzero(u == 45)
+    minus_cells = np.searchsorted(ends, minus)
+    n_digits = ends - starts
+    n_digits[dot_cells] -= 1
+    n_digits[minus_cells] -= 1
+    one_point, leading_minus = (np.diff(dot_cells) > 0).all(), (minus == starts[minus_cells]).all()
+    if not (one_point and leading_minus and 1 <= n_digits.min() <= n_digits.max() <= 15):
+        return None
+    digits = data[:-1].translate(bytes.maketrans(b"\n", delimiter.encode()), b".-")
+    mantissas = np.fromstring(digits, dtype=np.int64, sep=delimiter)
+    decimals = np.zeros(len(ends), np.intp)
+    decimals[dot_cells] = ends[dot_cells] - dots - 1
+    values = mantissas / _POW10[decimals]
+    values[minus_cells] = -values[minus_cells]
+    return values.reshape(len(lines), n_columns)
 
 
 def _loadtxt(lines: list[str], delimiter: str, needed: list[int]) -> np.ndarray | None:
