@@ -842,3 +842,20 @@ def test_plain_decimal_reader_leaves_other_cells_to_loadtxt(row):
     import motion.formats.kinect as kinect
 
     assert kinect._plain_decimals(["5,6", row], ",", 2) is None
+
+
+def test_plain_decimal_reader_leaves_ragged_rows_to_loadtxt():
+    """Rows of the wrong length are refused even when the cell total matches (3 + 1 cells for 2 × 2)."""
+    import motion.formats.kinect as kinect
+
+    assert kinect._plain_decimals(["1,2,3", "4"], ",", 2) is None
+    assert kinect._plain_decimals(["1,2", "3,4"], ",", 2) is not None
+
+
+def test_header_errors_name_each_file_though_headers_are_cached(tmp_path):
+    """The header classification is cached per header; its error still names the file and line read."""
+    for name in ("a.csv", "b.csv"):
+        path = tmp_path / name
+        path.write_text("# comment\nSpineBase_X,SpineBase_Y,SpineBase_Z,SpineBase_X\n1,2,3,4\n")
+        with pytest.raises(MotionFormatError, match=rf"{name}:2: header: joint 'SpineBase' has two X columns"):
+            read_kinect(path)

@@ -28,6 +28,7 @@ import io
 import json
 import re
 from dataclasses import dataclass, field, replace
+from functools import lru_cache
 from os import PathLike
 from pathlib import Path
 
@@ -116,18 +117,31 @@ def _split(line: str, delimiter: str, path=None, line_no: int | None = None) -> 
         raise MotionFormatError(f"unreadable row ({err})", path, line_no) from None
 
 
-@dataclass
+@dataclass(frozen=True)
 class _Columns:
+    """What each header column holds (shared by every read of that header: not to be modified)."""
+
     joints: dict[str, list[int | None]]  # joint name → [x, y, z] column indices
     states: dict[str, int]
     time: int | None
     time_name: str | None
     floor: dict[str, int]
-    ignored: list[str]
+    ignored: tuple[str, ...]
 
 
 def _classify_header(cells: list[str], path=None, line: int = 1) -> _Columns:
-    """Map header cells to joint coordinates, tracking states, time and floor plane columns."""
+    """Map header cells to joint coordinates, tracking states, time and floor plane columns; an error
+    names ``path`` and ``line``."""
+    try:
+        return _header_columns(tuple(cells))
+    except MotionFormatError as err:
+        raise MotionFormatError(err.reason, path, line) from None
+
+
+@lru_cache(maxsize=64)
+def _header_columns(cells: tuple[str, ...]) -> _Columns:
+    """:func:`_classify_header` once per distinct header (a sensor's exports repeat one; ~100 cells × 4
+    regular expressions cost ~0.4 ms a read)."""
     joints: dict[str, list[int | None]] = {}
     states: dict[str, int] = {}
     floor: dict[str, int] = {}
@@ -158,9 +172,7 @@ def _classify_header(cells: list[str], path=None, line: int = 1) -> _Columns:
         slots = joints.setdefault(joint, [None, None, None])
         if slots[axis] is not None:
             raise MotionFormatError(
-                f"header: joint {joint!r} has two {'XYZ'[axis]} columns ({slots[axis] + 1} and {i + 1})",
-                path,
-                line,
+                f"header: joint {joint!r} has two {'XYZ'[axis]} columns ({slots[axis] + 1} and {i + 1})"
             )
         slots[axis] = i
         last_joint = joint
@@ -168,9 +180,9 @@ def _classify_header(cells: list[str], path=None, line: int = 1) -> _Columns:
     for j, c in joints.items():  # a known joint with a coordinate missing is an error; others are extras
         if j not in complete and canonical_name(j) is not None:
             missing = "/".join("XYZ"[a] for a in range(3) if c[a] is None)
-            raise MotionFormatError(f"header: joint {j!r} has no {missing} column", path, line)
+            raise MotionFormatError(f"header: joint {j!r} has no {missing} column")
     ignored += [cells[i] for j, c in joints.items() if j not in complete for i in c if i is not None]
-    return _Columns(complete, states, time, time_name, floor, ignored)
+    return _Columns(complete, states, time, time_name, floor, tuple(ignored))
 
 
 def _parse_wide(text: str, path) -> _Raw:
@@ -232,7 +244,7 @@ def _parse_wide(text: str, path) -> _Raw:
     if floor_cols:
         meta["sensor_floor_plane"] = table[0, offset + len(time_cols) :].tolist()
     if columns.ignored:
-        meta["ignored_columns"] = columns.ignored
+        meta["ignored_columns"] = list(columns.ignored)
     space = declared.get("space", "camera").lower()
     if space not in ("camera", "world"):
         raise MotionFormatError(f'comment "space={space}": not camera or world', path, lines[0][0])
@@ -246,8 +258,13 @@ def _parse_wide(text: str, path) -> _Raw:
 def _table_values(
     body: list[tuple[int, str]], header: list[str], delimiter: str, needed: list[int], path
 ) -> np.ndarray:
-    """Float table (rows, ``needed`` columns): pandas' C parser for a well-formed table; otherwise the
-    rows are split and converted cell by cell, which names the offending line and column."""
+    """Float table (rows, ``needed`` columns): plain decimals read as integers, else numpy's then pandas'
+    C parser for a well-formed table; otherwise the rows are split and converted cell by cell, which names
+    the offending line and column."""
+    if delimiter != " ":
+        table = _plain_decimals([line for _, line in body], delimiter, len(header))
+        if table is not None:
+            return table[:, needed]
     if delimiter != " " and not any('"' in line for _, line in body):
         expected = len(header) - 1
         lines = [
@@ -257,9 +274,6 @@ def _table_values(
             for _, line in body
         ]
         if all(line.count(delimiter) == expected for line in lines):
-            table = _plain_decimals(lines, delimiter, len(header))
-            if table is not None:
-                return table[:, needed]
             table = _loadtxt(lines, delimiter, needed)
             if table is not None and len(table) == len(body) and not np.isinf(table).any():
                 return table
@@ -307,9 +321,10 @@ def _plain_decimals(lines: list[str], delimiter: str, n_columns: int) -> np.ndar
     if data.translate(None, b"0123456789.-\n" + delimiter.encode()):
         return None
     u = np.frombuffer(data, np.uint8)
-    ends = np.flatnonzero((u == ord(delimiter)) | (u == 10))  # the byte after each cell
-    if len(ends) != len(lines) * n_columns:
-        return None
+    after_cell = (u == ord(delimiter)) | (u == 10)
+    ends = np.flatnonzero(after_cell)
+    if len(ends) != len(lines) * n_columns or not (u[ends[n_columns - 1 :: n_columns]] == 10).all():
+        return None  # a row with more or fewer cells than the header
     starts = np.concatenate(([0], ends[:-1] + 1))
     dots = np.flatnonzero(u == 46)
     dot_cells = np.searchsorted(ends, dots)
