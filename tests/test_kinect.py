@@ -859,3 +859,16 @@ def test_header_errors_name_each_file_though_headers_are_cached(tmp_path):
         path.write_text("# comment\nSpineBase_X,SpineBase_Y,SpineBase_Z,SpineBase_X\n1,2,3,4\n")
         with pytest.raises(MotionFormatError, match=rf"{name}:2: header: joint 'SpineBase' has two X columns"):
             read_kinect(path)
+
+
+@settings(max_examples=200, deadline=None)
+@given(
+    st.integers(0, 9000),
+    st.lists(st.sampled_from(["a", " ", "\n", "\r", "\r\n", "\x0b", "\u2028", "Head;1;2;3", "\t\n\n"]), max_size=400),
+)
+def test_first_line_is_splitlines_first_non_blank(blanks, pieces):
+    """The prefix-splitting first line equals the whole text's ``splitlines()`` one, at any length."""
+    from motion.formats.kinect import _first_line
+
+    text = " " * blanks + "".join(pieces)
+    assert _first_line(text) == next((line for line in text.splitlines() if line.strip()), "")

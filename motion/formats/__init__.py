@@ -66,5 +66,6 @@ def decode_text(raw: bytes, path: str | PathLike, *, truncated: bool = False) ->
 
 
 def normalize_newlines(text: str) -> str:
-    """CRLF, lone CR and mixed line ends → ``\\n``."""
-    return text.replace("\r\n", "\n").replace("\r", "\n")
+    """CRLF, lone CR and mixed line ends → ``\\n`` (a text without CR returned as it is: one scan, not two
+    copies)."""
+    return text.replace("\r\n", "\n").replace("\r", "\n") if "\r" in text else text

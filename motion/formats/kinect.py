@@ -619,11 +619,23 @@ def _capture(raw: _Raw, path) -> RawCapture:
                       meta={k: v for k, v in raw.meta.items() if k != "space"}, warnings=list(raw.warnings))
 
 
+def _first_line(text: str) -> str:
+    """The first non-blank line of ``text`` as ``text.splitlines()`` gives it, splitting a growing prefix
+    (the whole of a 100 kB table costs ~0.15 ms): a prefix's lines but its last are whole lines of the text."""
+    size = 4096
+    while size < len(text):
+        lines = text[:size].splitlines()[:-1]
+        if (first := next((line for line in lines if line.strip()), None)) is not None:
+            return first
+        size *= 4
+    return next((line for line in text.splitlines() if line.strip()), "")
+
+
 def _layout(text: str) -> str:
     head = text.lstrip("\ufeff \t\r\n")
     if head.startswith(("{", "[")):
         return "json"
-    first = next((line for line in head.splitlines() if line.strip()), "")
+    first = _first_line(head)
     fields = [f.strip() for f in first.split(";")]
     looks_long = (
         len(fields) >= 2 and fields[0] and not _is_number(fields[0]) and all(map(_is_number, fields[1:]))
