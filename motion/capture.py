@@ -37,6 +37,7 @@ import re
 import warnings
 from collections.abc import Callable
 from dataclasses import dataclass, field, replace
+from functools import lru_cache
 
 import numpy as np
 from numpy.lib.stride_tricks import sliding_window_view
@@ -229,8 +230,10 @@ def _role(name: str) -> str | None:
     return f"{m[2]}_{m[1]}" if m else None
 
 
-def _hierarchy(names: list[str]) -> tuple[list[str], np.ndarray]:
-    """Joint order (parents first, independent of the file's column order) and parent indices."""
+@lru_cache(maxsize=64)
+def _hierarchy(names: tuple[str, ...]) -> tuple[tuple[str, ...], tuple[int, ...]]:
+    """Joint order (parents first, independent of the file's column order) and parent indices; once per
+    distinct joint list (a sensor's files repeat one; ~25 names' roles and sorts cost ~0.15 ms a read)."""
     roles = {n: _role(n) for n in names}
     order_key = {c: i for i, c in enumerate(CANONICAL_JOINTS)}
     keys = {n: (order_key.get(roles[n] or "", len(order_key)), normalize(n)) for n in names}  # once per name
@@ -266,8 +269,7 @@ def _hierarchy(names: list[str]) -> tuple[list[str], np.ndarray]:
         order.append(n)
         stack.extend(sorted(children[n], key=sort_key, reverse=True))
     index = {n: i for i, n in enumerate(order)}
-    parents = np.array([-1] + [index[parent_of[n]] for n in order[1:]])
-    return order, parents
+    return tuple(order), (-1, *(index[parent_of[n]] for n in order[1:]))
 
 
 def _median_offsets(positions: np.ndarray, parents: np.ndarray, tracking: np.ndarray | None) -> np.ndarray:
@@ -491,7 +493,8 @@ def drop_never_tracked(raw: RawCapture) -> RawCapture:
 def infer_skeleton(raw: RawCapture) -> RawCapture:
     """Joint hierarchy from the names (parents first), the sensor from its joint names when not given,
     rest offsets = median bone vectors over the frames where both joints are tracked."""
-    order, parents = _hierarchy(raw.names)
+    names, parent_indices = _hierarchy(tuple(raw.names))
+    order, parents = list(names), np.array(parent_indices)
     perm = [raw.names.index(n) for n in order]
     positions = raw.positions[:, perm]
     tracking = None if raw.tracking is None else raw.tracking[:, perm]
