@@ -29,7 +29,7 @@ import numpy as np
 from .errors import GaitwebError, MissingJointsError, NotEnoughDataError
 from .filters import gap_frames
 from .motion import NOT_TRACKED, Motion
-from .signal import all_last, butter2_lowpass_filtfilt, find_peaks, moving_average
+from .signal import all_last, butter2_lowpass_filtfilt, find_peaks, moving_average, percentiles
 
 HEEL_STRIKE, TOE_OFF = "heel_strike", "toe_off"
 FEET = ("left", "right")
@@ -277,7 +277,7 @@ def _events_from(signals: _Signals) -> list[GaitEvent]:
         if valid.sum() < 3:
             continue
         series = {HEEL_STRIKE: signals.heel[foot], TOE_OFF: -signals.toe[foot]}
-        high, low = np.percentile(np.stack(list(series.values()))[:, valid], [95, 5], axis=1)  # one call, both
+        high, low = percentiles(np.stack(list(series.values()))[:, valid], [95, 5])  # one call, both
         for (kind, signal), spread in zip(series.items(), high - low, strict=True):
             frames = _peaks(signal, valid, signals.fps, spread)
             events.extend(GaitEvent(foot, kind, float(f), float(f / signals.fps)) for f in frames)

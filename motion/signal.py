@@ -16,6 +16,9 @@ against scipy on random and real signals; everything else in the project keeps u
 - :func:`all_last`, :func:`any_last`, :func:`norm_last` = ``x.all(axis=-1)``, ``x.any(axis=-1)``,
   ``np.linalg.norm(x, axis=-1)`` for a short last axis (xyz, a quaternion) by element-wise operations:
   numpy's reductions over a last axis of 3 cost about 100 µs on a capture's (frames, joints, 3), these 15.
+- :func:`percentiles` = ``numpy.percentile(x, q, axis=-1)`` (linear method) by one sort and numpy's own
+  index, weight and interpolation arithmetic, without its generic dispatch (~0.15 ms a call); only the
+  sign of a zero where 0.0 and -0.0 tie can differ.
 - :func:`nanmedian` = ``numpy.nanmedian(x, axis)`` by one sort (numpy's own goes through masked arrays
   below 600 samples per lane, about ten times slower on the cleaning's small per-joint columns).
 """
@@ -175,6 +178,27 @@ def nanmedian(values: np.ndarray, axis: int = 0) -> np.ndarray:
     low = np.take_along_axis(ordered, np.maximum((count - 1) // 2, 0), axis=axis)
     high = np.take_along_axis(ordered, np.minimum(count // 2, ordered.shape[axis] - 1), axis=axis)
     return np.squeeze(np.where(count > 0, (low + high) / 2, np.nan), axis=axis)
+
+
+def percentiles(values: np.ndarray, q: list[float]) -> np.ndarray:
+    """``np.percentile(values, q, axis=-1)``, shape (len(q), ...): the sorted lane's two neighbouring order
+    statistics of the virtual index (n − 1)·q/100, interpolated as numpy's ``_lerp`` does (from the upper
+    one when the weight is ≥ ½); a lane holding NaN gives NaN. Where 0.0 and -0.0 tie, the zero's sign may
+    differ from numpy's (it partitions, this sorts)."""
+    ordered = np.sort(values, axis=-1)
+    n = ordered.shape[-1]
+    virtual = (n - 1) * np.true_divide(q, 100)
+    below = np.floor(virtual)
+    above = below + 1
+    top = virtual >= n - 1
+    below[top] = above[top] = -1
+    below, above = below.astype(np.intp), above.astype(np.intp)
+    weight = virtual - below
+    a, b = np.moveaxis(ordered[..., below], -1, 0), np.moveaxis(ordered[..., above], -1, 0)
+    weight = weight.reshape(weight.shape + (1,) * (a.ndim - 1))
+    diff = b - a
+    out = np.where(weight >= 0.5, b - diff * (1 - weight), a + diff * weight)
+    return np.where(np.isnan(ordered[..., -1]), np.nan, out)
 
 
 def all_last(mask: np.ndarray) -> np.ndarray:

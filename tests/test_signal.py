@@ -127,3 +127,24 @@ def test_reading_a_bvh_and_finding_its_cycles_imports_no_scipy(tmp_path) -> None
     out = subprocess.run([sys.executable, "-c", probe], check=True, cwd=ROOT, capture_output=True, text=True).stdout
     assert "gait cycles: " in out and "gait cycles: 0" not in out
     assert out.strip().splitlines()[-1] == "LOADED []"
+
+
+@pytest.mark.parametrize("frames", [1, 2, 3, 20, 181, 1000])
+def test_percentiles_equal_numpys_bit_for_bit(frames: int) -> None:
+    """Lanes of reals, of tied integers (signed zeros included) and with a NaN, at the cycle search's
+    [95, 5] and at random percentiles: the very doubles ``np.percentile(x, q, axis=-1)`` returns, but for
+    the sign of a zero where 0.0 and -0.0 tie (numpy partitions, this sorts)."""
+    for trial in range(60):
+        lanes = int(RNG.integers(1, 4))
+        if trial % 2:
+            values = RNG.normal(size=(lanes, frames))
+        else:
+            values = RNG.integers(-3, 4, size=(lanes, frames)) * np.where(RNG.random((lanes, frames)) < 0.5, -1.0, 1.0)
+        if trial % 5 == 0:
+            values[RNG.integers(lanes), RNG.integers(frames)] = np.nan
+        q = [95, 5] if trial % 3 else list(RNG.uniform(0, 100, size=3))
+        expected, got = np.percentile(values, q, axis=-1), signal.percentiles(values, q)
+        assert got.shape == expected.shape
+        assert np.array_equal(got, expected, equal_nan=True)
+        if trial % 2:  # no zeros among the reals: bit for bit
+            assert np.array_equal(got.view(np.int64), expected.view(np.int64))
