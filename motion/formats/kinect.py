@@ -28,6 +28,7 @@ import io
 import json
 import re
 from dataclasses import dataclass, field, replace
+from functools import lru_cache
 from os import PathLike
 from pathlib import Path
 
@@ -116,18 +117,31 @@ def _split(line: str, delimiter: str, path=None, line_no: int | None = None) -> 
         raise MotionFormatError(f"unreadable row ({err})", path, line_no) from None
 
 
-@dataclass
+@dataclass(frozen=True)
 class _Columns:
+    """What each header column holds (shared by every read of that header: not to be modified)."""
+
     joints: dict[str, list[int | None]]  # joint name → [x, y, z] column indices
     states: dict[str, int]
     time: int | None
     time_name: str | None
     floor: dict[str, int]
-    ignored: list[str]
+    ignored: tuple[str, ...]
 
 
 def _classify_header(cells: list[str], path=None, line: int = 1) -> _Columns:
-    """Map header cells to joint coordinates, tracking states, time and floor plane columns."""
+    """Map header cells to joint coordinates, tracking states, time and floor plane columns; an error
+    names ``path`` and ``line``."""
+    try:
+        return _header_columns(tuple(cells))
+    except MotionFormatError as err:
+        raise MotionFormatError(err.reason, path, line) from None
+
+
+@lru_cache(maxsize=64)
+def _header_columns(cells: tuple[str, ...]) -> _Columns:
+    """:func:`_classify_header` once per distinct header (a sensor's exports repeat one; ~100 cells × 4
+    regular expressions cost ~0.4 ms a read)."""
     joints: dict[str, list[int | None]] = {}
     states: dict[str, int] = {}
     floor: dict[str, int] = {}
@@ -158,9 +172,7 @@ def _classify_header(cells: list[str], path=None, line: int = 1) -> _Columns:
         slots = joints.setdefault(joint, [None, None, None])
         if slots[axis] is not None:
             raise MotionFormatError(
-                f"header: joint {joint!r} has two {'XYZ'[axis]} columns ({slots[axis] + 1} and {i + 1})",
-                path,
-                line,
+                f"header: joint {joint!r} has two {'XYZ'[axis]} columns ({slots[axis] + 1} and {i + 1})"
             )
         slots[axis] = i
         last_joint = joint
@@ -168,9 +180,9 @@ def _classify_header(cells: list[str], path=None, line: int = 1) -> _Columns:
     for j, c in joints.items():  # a known joint with a coordinate missing is an error; others are extras
         if j not in complete and canonical_name(j) is not None:
             missing = "/".join("XYZ"[a] for a in range(3) if c[a] is None)
-            raise MotionFormatError(f"header: joint {j!r} has no {missing} column", path, line)
+            raise MotionFormatError(f"header: joint {j!r} has no {missing} column")
     ignored += [cells[i] for j, c in joints.items() if j not in complete for i in c if i is not None]
-    return _Columns(complete, states, time, time_name, floor, ignored)
+    return _Columns(complete, states, time, time_name, floor, tuple(ignored))
 
 
 def _parse_wide(text: str, path) -> _Raw:
@@ -232,7 +244,7 @@ def _parse_wide(text: str, path) -> _Raw:
     if floor_cols:
         meta["sensor_floor_plane"] = table[0, offset + len(time_cols) :].tolist()
     if columns.ignored:
-        meta["ignored_columns"] = columns.ignored
+        meta["ignored_columns"] = list(columns.ignored)
     space = declared.get("space", "camera").lower()
     if space not in ("camera", "world"):
         raise MotionFormatError(f'comment "space={space}": not camera or world', path, lines[0][0])
@@ -246,8 +258,13 @@ def _parse_wide(text: str, path) -> _Raw:
 def _table_values(
     body: list[tuple[int, str]], header: list[str], delimiter: str, needed: list[int], path
 ) -> np.ndarray:
-    """Float table (rows, ``needed`` columns): pandas' C parser for a well-formed table; otherwise the
-    rows are split and converted cell by cell, which names the offending line and column."""
+    """Float table (rows, ``needed`` columns): plain decimals read as integers, else numpy's then pandas'
+    C parser for a well-formed table; otherwise the rows are split and converted cell by cell, which names
+    the offending line and column."""
+    if delimiter != " ":
+        table = _plain_decimals([line for _, line in body], delimiter, len(header))
+        if table is not None:
+            return table[:, needed]
     if delimiter != " " and not any('"' in line for _, line in body):
         expected = len(header) - 1
         lines = [
@@ -286,6 +303,46 @@ def _table_values(
             raise MotionFormatError(f"row has {len(row)} cells but the header has {len(header)}", path, n)
         rows.append(row)
     return _numeric(rows, [n for n, _ in body], needed, header, path)
+
+
+#: Powers of ten that are exact doubles, by exponent (a plain decimal of at most 15 digits divides by one).
+_POW10 = 10.0 ** np.arange(16)
+
+
+def _plain_decimals(lines: list[str], delimiter: str, n_columns: int) -> np.ndarray | None:
+    """The table (rows, ``n_columns``) when every cell is a plain decimal (an optional leading ``-``, at most
+    one ``.``, 1 to 15 digits), else None (loadtxt and the slower paths take it).
+
+    The cell's digits are read as one integer m by numpy's integer reader and divided by 10**k, k digits
+    after the point: m < 2**53 and 10**k are exact doubles and IEEE division rounds correctly, so this is
+    the double strtod (and so loadtxt) gives, at a third of loadtxt's cost (integers, not floats, parsed).
+    """
+    data = ("\n".join(lines) + "\n").encode()
+    if data.translate(None, b"0123456789.-\n" + delimiter.encode()):
+        return None
+    u = np.frombuffer(data, np.uint8)
+    after_cell = (u == ord(delimiter)) | (u == 10)
+    ends = np.flatnonzero(after_cell)
+    if len(ends) != len(lines) * n_columns or not (u[ends[n_columns - 1 :: n_columns]] == 10).all():
+        return None  # a row with more or fewer cells than the header
+    starts = np.concatenate(([0], ends[:-1] + 1))
+    dots = np.flatnonzero(u == 46)
+    dot_cells = np.searchsorted(ends, dots)
+    minus = np.flatnonzero(u == 45)
+    minus_cells = np.searchsorted(ends, minus)
+    n_digits = ends - starts
+    n_digits[dot_cells] -= 1
+    n_digits[minus_cells] -= 1
+    one_point, leading_minus = (np.diff(dot_cells) > 0).all(), (minus == starts[minus_cells]).all()
+    if not (one_point and leading_minus and 1 <= n_digits.min() <= n_digits.max() <= 15):
+        return None
+    digits = data[:-1].translate(bytes.maketrans(b"\n", delimiter.encode()), b".-")
+    mantissas = np.fromstring(digits, dtype=np.int64, sep=delimiter)
+    decimals = np.zeros(len(ends), np.intp)
+    decimals[dot_cells] = ends[dot_cells] - dots - 1
+    values = mantissas / _POW10[decimals]
+    values[minus_cells] = -values[minus_cells]
+    return values.reshape(len(lines), n_columns)
 
 
 def _loadtxt(lines: list[str], delimiter: str, needed: list[int]) -> np.ndarray | None:
@@ -562,11 +619,23 @@ def _capture(raw: _Raw, path) -> RawCapture:
                       meta={k: v for k, v in raw.meta.items() if k != "space"}, warnings=list(raw.warnings))
 
 
+def _first_line(text: str) -> str:
+    """The first non-blank line of ``text`` as ``text.splitlines()`` gives it, splitting a growing prefix
+    (the whole of a 100 kB table costs ~0.15 ms): a prefix's lines but its last are whole lines of the text."""
+    size = 4096
+    while size < len(text):
+        lines = text[:size].splitlines()[:-1]
+        if (first := next((line for line in lines if line.strip()), None)) is not None:
+            return first
+        size *= 4
+    return next((line for line in text.splitlines() if line.strip()), "")
+
+
 def _layout(text: str) -> str:
     head = text.lstrip("\ufeff \t\r\n")
     if head.startswith(("{", "[")):
         return "json"
-    first = next((line for line in head.splitlines() if line.strip()), "")
+    first = _first_line(head)
     fields = [f.strip() for f in first.split(";")]
     looks_long = (
         len(fields) >= 2 and fields[0] and not _is_number(fields[0]) and all(map(_is_number, fields[1:]))
