@@ -690,11 +690,12 @@ def move_to_walker_frame(motion: Motion, *, max_floor_rms_m: float, pelvis_heigh
         notes.append(f"the stance feet scatter {100 * walker.meta['floor_rms_m']:.0f} cm about the fitted floor: "
                      "foot tracking is poor and the floor estimate unreliable")
         flags.append("unreliable_floor")
-    height = float(np.nanmedian(walker.pelvis_trajectory()[:, 1]))
+    height = float(nanmedian(walker.pelvis_trajectory()[:, 1]))  # NaN, without a warning, if never seen
     low, high = pelvis_height_m
     if walker.skeleton.has("pelvis") and not low <= height <= high:
-        notes.append(f"implausible pelvis height {height:.2f} m above the fitted floor: the legs are probably "
-                     "not seen")
+        seen = f"implausible pelvis height {height:.2f} m above the fitted floor" if np.isfinite(height) else (
+            "the pelvis is never seen")
+        notes.append(f"{seen}: the legs are probably not seen")
         flags.append("legs_out_of_view")
     return Pieces([walker], notes, flags)
 

@@ -24,6 +24,7 @@ from scipy.spatial.transform import Rotation
 
 from .errors import MissingJointsError, NotEnoughDataError
 from .motion import NOT_TRACKED, Motion
+from .signal import nanmedian
 from .skeleton import Skeleton
 
 PRIOR_WEIGHT_M2 = 0.02**2  # how strongly the floor normal is pulled towards the body's up (m²)
@@ -289,7 +290,8 @@ def to_walker_frame(motion: Motion, floor: Floor | None = None) -> Motion:
     skeleton = motion.skeleton
     if motion.positions is not None:  # position data: keep the rest offsets in the same frame as the data
         offsets = (yaw * level).apply(skeleton.offsets)
-        offsets[0] = np.nanmedian(walker.positions[:, 0], axis=0)
+        root = nanmedian(walker.positions[:, 0])  # a root never seen (a damaged clip) keeps its rest offset
+        offsets[0] = np.where(np.isfinite(root), root, offsets[0])
         skeleton = Skeleton(skeleton.names, skeleton.parents.copy(), offsets, dict(skeleton.end_sites))
     meta = dict(walker.meta)
     meta.update(

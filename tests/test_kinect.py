@@ -13,7 +13,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 import pytest
-from hypothesis import HealthCheck, given, settings
+from hypothesis import HealthCheck, example, given, settings
 from hypothesis import strategies as st
 from scipy.spatial.transform import Rotation
 
@@ -729,6 +729,7 @@ def test_fuzz_numeric_tables_parse_or_fail_cleanly(frames, seed):
 
 @settings(max_examples=30, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(st.integers(0, 2**32 - 1), st.integers(2, 120), st.floats(0, 0.5), st.floats(0, 0.3), st.booleans())
+@example(seed=1, frames=7, noise=0.0, holes=0.296875, with_states=False)  # the spine base never seen
 def test_fuzz_damaged_recordings_run_the_whole_pipeline_cleanly(seed, frames, noise, holes, with_states):
     """Noise, zeroed joints, a body jump and uneven timestamps on a real-looking walk: the reader either
     gives segments without numpy warnings or a MotionFormatError."""
