@@ -9,7 +9,7 @@ import numpy as np
 
 from .errors import GaitwebError
 from .motion import Motion
-from .quaternions import _cross, _hamilton, normalize_quaternions
+from .quaternions import cross_components, hamilton_components, normalize_quaternions
 
 MIN_REACH = 0.02  # m: targets nearer the hip than this are pushed out to it (the leg cannot fold flat)
 
@@ -55,21 +55,21 @@ def two_bone_ik(motion: Motion, hip: int | Sequence[int], knee: int | Sequence[i
     ac_ab_0, ba_bc_0, ac_at_0 = _angle(u_ac, u_ab), _angle(-u_ab, -u_cb), _angle(u_ac, u_at)
     ac_ab_1 = np.arccos(np.clip((l_cb ** 2 - l_ab ** 2 - l_at ** 2) / (-2 * l_ab * l_at), -1, 1))
     ba_bc_1 = np.arccos(np.clip((l_at ** 2 - l_ab ** 2 - l_cb ** 2) / (-2 * l_ab * l_cb), -1, 1))
-    axis0, n0 = _unit(np.stack(_cross(u_ac, u_ab)))
+    axis0, n0 = _unit(np.stack(cross_components(u_ac, u_ab)))
     straight = n0 < 1e-6
     if straight.any():
         fallback = [-1.0, 0.0, 0.0] if straight_axis is None else np.reshape(straight_axis, (a.shape[2], -1, 3))
         axis0[:, straight] = _unit(np.broadcast_to(fallback, (a.shape[2], L, 3)).transpose(2, 1, 0))[0][:, straight]
-    axis1, n1 = _unit(np.stack(_cross(u_ac, u_at)))
+    axis1, n1 = _unit(np.stack(cross_components(u_ac, u_at)))
     axis1[:, n1 < 1e-12] = axis0[:, n1 < 1e-12]
     glob = np.ascontiguousarray(glob[:, np.concatenate([sk.parents[hips], hips, knees, ankles])]
                                 .transpose(2, 1, 0))
     g_parent, g_hip_0, g_knee_0, g_ankle = (glob[:, k * L:(k + 1) * L] for k in range(4))
-    turn = _hamilton(_axis_angle(axis1, ac_at_0), _axis_angle(axis0, ac_ab_1 - ac_ab_0))
-    g_hip = _hamilton(turn, g_hip_0)
-    g_knee = _hamilton(turn, _hamilton(_axis_angle(axis0, ba_bc_1 - ba_bc_0), g_knee_0))
+    turn = hamilton_components(_axis_angle(axis1, ac_at_0), _axis_angle(axis0, ac_ab_1 - ac_ab_0))
+    g_hip = hamilton_components(turn, g_hip_0)
+    g_knee = hamilton_components(turn, hamilton_components(_axis_angle(axis0, ba_bc_1 - ba_bc_0), g_knee_0))
     # hip, knee and ankle locals, each joint's new global under its parent's: (4, 3, L, F)
-    local = np.stack([np.stack(_hamilton(_conjugate(parent), joint))
+    local = np.stack([np.stack(hamilton_components(_conjugate(parent), joint))
                       for parent, joint in ((g_parent, g_hip), (g_hip, g_knee), (g_knee, g_ankle))], axis=1)
     local = normalize_quaternions(np.ascontiguousarray(local.transpose(3, 2, 1, 0)))  # (F, L, 3, 4), as stored
     joints = np.stack([hips, knees, ankles], axis=1)

@@ -10,7 +10,7 @@ from __future__ import annotations
 import numpy as np
 
 
-def _hamilton(a, b) -> tuple[np.ndarray, ...]:
+def hamilton_components(a, b) -> tuple[np.ndarray, ...]:
     """Components (x, y, z, w) of the Hamilton product of quaternions given as their four components."""
     ax, ay, az, aw = a
     bx, by, bz, bw = b
@@ -20,7 +20,7 @@ def _hamilton(a, b) -> tuple[np.ndarray, ...]:
             aw * bw - ax * bx - ay * by - az * bz)
 
 
-def _cross(a, b) -> tuple[np.ndarray, ...]:
+def cross_components(a, b) -> tuple[np.ndarray, ...]:
     """Components of the cross product of 3-vectors given as their three components."""
     ax, ay, az = a
     bx, by, bz = b
@@ -43,7 +43,7 @@ def quat_multiply(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     components directly (no ``moveaxis``/``stack``), which costs less than the axis bookkeeping."""
     a, b = np.asarray(a, dtype=np.float64), np.asarray(b, dtype=np.float64)
     shape = a.shape if a.shape == b.shape else np.broadcast_shapes(a.shape, b.shape)
-    return _stacked(_hamilton(_last_axis(a, 4), _last_axis(b, 4)), shape)
+    return _stacked(hamilton_components(_last_axis(a, 4), _last_axis(b, 4)), shape)
 
 
 def cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
@@ -51,7 +51,7 @@ def cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     bookkeeping, which costs more than the product on the small arrays of a cycle or a clip."""
     a, b = np.asarray(a, dtype=np.float64), np.asarray(b, dtype=np.float64)
     shape = a.shape if a.shape == b.shape else np.broadcast_shapes(a.shape, b.shape)
-    return _stacked(_cross(_last_axis(a, 3), _last_axis(b, 3)), shape)
+    return _stacked(cross_components(_last_axis(a, 3), _last_axis(b, 3)), shape)
 
 
 def quat_apply(q: np.ndarray, v: np.ndarray) -> np.ndarray:
@@ -73,11 +73,11 @@ def forward_chain(parents: np.ndarray, levels: list[np.ndarray], local: np.ndarr
     glob = np.empty_like(q)
     glob[:, 0] = q[:, 0]
     for level in levels:
-        glob[:, level] = np.stack(_hamilton(glob[:, parents[level]], q[:, level]))
+        glob[:, level] = np.stack(hamilton_components(glob[:, parents[level]], q[:, level]))
     g = glob[:, parents[1:]]
     v = off[:, 1:]
-    t = 2 * np.stack(_cross(g[:3], v))
-    rotated = v + g[3] * t + np.stack(_cross(g[:3], t))
+    t = 2 * np.stack(cross_components(g[:3], v))
+    rotated = v + g[3] * t + np.stack(cross_components(g[:3], t))
     pos = np.empty((3,) + q.shape[1:])
     pos[:, 0] = np.asarray(root, dtype=np.float64).T
     for level in levels:
