@@ -160,7 +160,7 @@ def guess_errors(motion: Motion, figures: np.ndarray, leg_m: float) -> np.ndarra
     def length(a: str, b: str) -> float:
         if a not in sk.canonical or b not in sk.canonical:
             return float("nan")
-        return float(np.nanmedian(np.linalg.norm(pos[:, sk.canonical[a]] - pos[:, sk.canonical[b]], axis=1)))
+        return float(nanmedian(np.linalg.norm(pos[:, sk.canonical[a]] - pos[:, sk.canonical[b]], axis=1)))
 
     out = np.zeros(len(ALL_NAMES))
     for k, name in enumerate(ALL_NAMES):
