@@ -45,6 +45,14 @@ def split_pairs(X: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return X[:, :d], X[:, d:]
 
 
+def encoded_halves(encoder: TransformerMixin, X: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The two halves of a pair table, each through a fitted per-gait ``encoder``, in one ``transform``
+    call: on a query's few dozen pairs the estimator's input checks cost far more than its arithmetic."""
+    a, b = split_pairs(X)
+    encoded = encoder.transform(np.vstack([a, b]))
+    return encoded[:len(a)], encoded[len(a):]
+
+
 def distinct_gaits(X: np.ndarray) -> np.ndarray:
     """The distinct gait descriptors appearing in a pair table."""
     a, b = split_pairs(X)
@@ -76,13 +84,8 @@ class PairEncoder(TransformerMixin, BaseEstimator):
         self.gait_encoder_.fit(gaits)
         return self
 
-    def encode(self, gaits: np.ndarray) -> np.ndarray:
-        """PCA coordinates of gait descriptors (gaits, n_components)."""
-        return self.gait_encoder_.transform(gaits)
-
     def transform(self, X: np.ndarray) -> np.ndarray:
-        a, b = split_pairs(X)
-        return pair_features(self.encode(a), self.encode(b), self.pair_mode)
+        return pair_features(*encoded_halves(self.gait_encoder_, X), self.pair_mode)
 
 
 class PairClassifier(ClassifierMixin, BaseEstimator):
@@ -161,8 +164,8 @@ class DistanceThresholdClassifier(ClassifierMixin, BaseEstimator):
         return self
 
     def distance(self, X: np.ndarray) -> np.ndarray:
-        a, b = split_pairs(X)
-        return np.linalg.norm(self.scaler_.transform(a) - self.scaler_.transform(b), axis=1)
+        a, b = encoded_halves(self.scaler_, X)
+        return np.linalg.norm(a - b, axis=1)
 
     def predict(self, X: np.ndarray) -> np.ndarray:
         return np.where(self.distance(X) > self.threshold_, DISSIMILAR, SIMILAR)
@@ -188,8 +191,8 @@ class DifferenceLogistic(ClassifierMixin, BaseEstimator):
         self.distance_scale = distance_scale
 
     def _features(self, X: np.ndarray) -> np.ndarray:
-        a, b = split_pairs(X)
-        diff = self.gait_scaler_.transform(a) - self.gait_scaler_.transform(b)
+        a, b = encoded_halves(self.gait_scaler_, X)
+        diff = a - b
         return np.column_stack([np.linalg.norm(diff, axis=1), np.abs(diff)])
 
     def _design(self, X: np.ndarray) -> np.ndarray:

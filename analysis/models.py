@@ -198,9 +198,10 @@ class TrainedModel:
                              f"query {x_query.shape} and database {X_database.shape}")
         query = np.broadcast_to(x_query, X_database.shape)
         similar_column = list(self.classifier.classes_).index(SIMILAR)
-        forward = self.classifier.predict_proba(np.hstack([query, X_database]))[:, similar_column]
-        backward = self.classifier.predict_proba(np.hstack([X_database, query]))[:, similar_column]
-        probability = (forward + backward) / 2
+        # both orders in one call: the pipeline's per-call input checks cost far more than its arithmetic
+        both = self.classifier.predict_proba(np.vstack([np.hstack([query, X_database]),
+                                                        np.hstack([X_database, query])]))[:, similar_column]
+        probability = (both[:len(X_database)] + both[len(X_database):]) / 2
         return np.where(probability >= 0.5, SIMILAR, DISSIMILAR), probability
 
 
