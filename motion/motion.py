@@ -220,6 +220,23 @@ class Motion:
             moved.__dict__["_fk"] = (glob, pos)
         return moved
 
+    def reposed(self, frames: np.ndarray, root_positions: np.ndarray) -> Motion:
+        """A rotational motion of this one's poses at ``frames`` (indices, any order, repeats allowed) on new
+        root positions (len(frames), 3), its forward kinematics carried over where already computed (the
+        global quaternions taken, the positions moved with the root) instead of computed again."""
+        self._require_rotations()
+        frames = np.asarray(frames, dtype=np.int64)
+        root_positions = np.asarray(root_positions, dtype=np.float64)
+        out = self.copy(rotations=self.rotations[frames], root_positions=root_positions,
+                        local_translations=None if self.local_translations is None else self.local_translations[frames],
+                        tracking=None if self.tracking is None else self.tracking[frames])
+        if "_fk" in self.__dict__:
+            glob, pos = self._fk
+            glob, pos = glob[frames], pos[frames] + (root_positions - self.root_positions[frames])[:, None]
+            glob.flags.writeable = pos.flags.writeable = False
+            out.__dict__["_fk"] = (glob, pos)
+        return out
+
     def transformed(self, rotation: Rotation, translation: np.ndarray | None = None) -> Motion:
         """The motion with the world rotated by ``rotation`` then moved by ``translation``."""
         from scipy.spatial.transform import Rotation

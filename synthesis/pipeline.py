@@ -359,15 +359,12 @@ def on_skeleton(cycle: PhaseCycle, skeleton: Skeleton) -> PhaseCycle:
     return replace(cycle, skeleton=skeleton, root=cycle.root * ratio)
 
 
-def _tiled(rotations: np.ndarray, root: np.ndarray, stride: float, n_cycles: int, closing_frame: bool) -> tuple:
-    """``n_cycles`` copies of one cycle's frames (rotations (Fc, J, 4), root (Fc, 3)), each one stride further,
-    plus the first pose once more at the end when ``closing_frame``."""
-    per_cycle = len(rotations)
-    rot = np.concatenate([np.tile(rotations, (n_cycles, 1, 1))] + ([rotations[:1]] if closing_frame else []))
-    index = np.arange(len(rot)) // per_cycle
-    pos = np.concatenate([np.tile(root, (n_cycles, 1))] + ([root[:1]] if closing_frame else []))
-    pos[:, 2] += index * stride
-    return rot, pos
+def _tiled_root(root: np.ndarray, stride: float, n_cycles: int) -> np.ndarray:
+    """``n_cycles`` copies of one cycle's root path (Fc, 3), each one stride further, and the first position
+    once more at the end (the clip's closing frame)."""
+    pos = np.concatenate([np.tile(root, (n_cycles, 1)), root[:1]])
+    pos[:, 2] += (np.arange(len(pos)) // len(root)) * stride
+    return pos
 
 
 def looped_motion(cycle: PhaseCycle, n_cycles: int, fps: float = OUTPUT_FPS) -> Motion:
@@ -384,17 +381,18 @@ def looped_motion(cycle: PhaseCycle, n_cycles: int, fps: float = OUTPUT_FPS) -> 
     root = three.root_positions[middle] + shift
     stride = float(root[-1, 2] - root[0, 2])
     root -= np.array([0.0, 0.0, root[0, 2]])
-    rotations = three.rotations[per_cycle:2 * per_cycle]
-    rot3, root3 = _tiled(rotations, root[:-1], stride, 3, closing_frame=True)
-    unplanted = three.copy(rotations=rot3, root_positions=root3)
+    frames = np.concatenate([np.tile(np.arange(per_cycle, 2 * per_cycle), 3), [per_cycle]])  # the middle, tiled
+    unplanted = three.reposed(frames, _tiled_root(root[:-1], stride, 3))
     planting = "planted"
     for planted in plant_feet_at(unplanted, (HEIGHT_TOL, HEIGHT_TOL / 2)):  # the first that keeps the thighs
         if thigh_change(unplanted, planted, middle) <= MAX_PLANTING_CHANGE:
             break
     else:  # leg IK would walk another gait (a low-swinging foot taken for a stance): keep the corrected root only
         planted, planting = unplanted, "not pinned by IK: it would have changed the thighs' swing"
-    rotations, roots = _tiled(planted.rotations[middle][:-1], root[:-1], stride, n_cycles, closing_frame=True)
-    motion = Motion(cycle.skeleton, fps, rotations=rotations, root_positions=roots, format="synthesis")
+    pose = planted.rotations[middle][:-1]
+    rotations = np.concatenate([np.tile(pose, (n_cycles, 1, 1)), pose[:1]])
+    motion = Motion(cycle.skeleton, fps, rotations=rotations, root_positions=_tiled_root(root[:-1], stride, n_cycles),
+                    format="synthesis")
     motion.meta.update({"cycle_frames": per_cycle, "cycle_duration_s": per_cycle / fps, "stride_m": stride,
                         "planting": planting})
     return motion

@@ -229,6 +229,21 @@ def test_forward_kinematics_gives_what_the_joint_by_joint_matrix_chain_gives():
         assert np.abs(Rotation.from_quat(quats.reshape(-1, 4)).as_matrix().reshape(glob.shape) - glob).max() < 1e-12
 
 
+def test_a_reposed_motion_carries_its_kinematics_and_they_match_a_fresh_computation():
+    walk = generate_walker(9, duration_s=1.0)
+    walk.world_positions()
+    frames = np.array([5, 6, 7, 5, 6, 7, 0])
+    root = np.random.default_rng(0).normal(size=(len(frames), 3))
+    reposed = walk.reposed(frames, root)
+    fresh = reposed.copy()
+    assert "_fk" in reposed.__dict__ and "_fk" not in fresh.__dict__
+    assert np.array_equal(reposed.rotations, walk.rotations[frames])
+    assert np.array_equal(reposed.root_positions, root)
+    assert np.abs(reposed.world_positions() - fresh.world_positions()).max() < 1e-12
+    assert np.abs(reposed.global_quaternions() - fresh.global_quaternions()).max() < 1e-15
+    assert "_fk" not in walk.copy().reposed(frames, root).__dict__  # nothing computed, nothing carried
+
+
 def test_a_moved_motion_carries_its_kinematics_and_they_match_a_fresh_computation():
     walk = generate_walker(8, duration_s=1.0)
     walk.world_positions()
