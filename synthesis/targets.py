@@ -17,7 +17,7 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from dataclasses import dataclass, field
-from functools import cache
+from functools import cache, lru_cache
 
 import numpy as np
 
@@ -31,7 +31,7 @@ from analysis.descriptor import (
     wrap_angle,
 )
 from analysis.robust import leg_length
-from motion import Motion
+from motion import Motion, Skeleton
 from motion.motion import TRACKED
 from motion.signal import nanmedian
 
@@ -99,18 +99,16 @@ class GaitTargets:
 
 def per_cycle_figures(motion: Motion, cycles: Sequence[CycleLike], leg_m: float) -> np.ndarray:
     """Paper descriptors and the extra figures (n, 24 + 8) of every cycle of both feet, all on the left
-    foot's clock."""
-    rows = []
-    for side in ("left", "right"):
-        side_cycles = [c for c in cycles if c.foot == side]
-        if not side_cycles:
-            continue
-        x = np.column_stack([describe_cycles(motion, cycles=side_cycles, foot=side),
-                             motion_figures(motion, side_cycles, leg_m)])
-        if side == "right":
-            x = to_left_clock(x, np.array([left_clock_phase(c) for c in side_cycles]), ALL_PHASES, QUARTER_COLUMNS)
-        rows.append(x)
-    return np.vstack(rows)
+    foot's clock: the left-foot cycles first, then the right-foot ones, all described in one pass."""
+    ordered = [c for side in ("left", "right") for c in cycles if c.foot == side]
+    if not ordered:
+        return np.empty((0, len(ALL_NAMES)))
+    x = np.column_stack([describe_cycles(motion, cycles=ordered), motion_figures(motion, ordered, leg_m)])
+    right = np.array([c.foot == "right" for c in ordered])
+    if right.any():
+        x[right] = to_left_clock(x[right], np.array([left_clock_phase(c) for c in ordered if c.foot == "right"]),
+                                 ALL_PHASES, QUARTER_COLUMNS)
+    return x
 
 
 def figure_joints(name: str) -> tuple[str, ...]:
@@ -131,6 +129,17 @@ def figure_joints(name: str) -> tuple[str, ...]:
     return ("pelvis",)
 
 
+@lru_cache(maxsize=64)
+def figure_joint_mask(skeleton: Skeleton) -> np.ndarray:
+    """(32, J) which of the skeleton's joints each figure is measured from (``figure_joints``; a joint the
+    skeleton lacks is left out), as integers for a matrix product; read-only, kept per skeleton."""
+    mask = np.zeros((len(ALL_NAMES), skeleton.n_joints), dtype=np.int64)
+    for k, name in enumerate(ALL_NAMES):
+        mask[k, [skeleton.canonical[j] for j in figure_joints(name) if j in skeleton.canonical]] = 1
+    mask.flags.writeable = False
+    return mask
+
+
 def tracked_shares(segments: Sequence[tuple[Motion, Sequence[CycleLike]]]) -> np.ndarray:
     """Per figure (32) the share of the cycles' frames in which the sensor tracked every joint the figure is
     measured from (1 for a capture without tracking states, e.g. mocap)."""
@@ -142,10 +151,8 @@ def tracked_shares(segments: Sequence[tuple[Motion, Sequence[CycleLike]]]) -> np
         if motion.tracking is None:
             tracked += len(span)
             continue
-        ok = motion.tracking[span] == TRACKED
-        for k, name in enumerate(ALL_NAMES):
-            joints = [motion.skeleton.canonical[j] for j in figure_joints(name) if j in motion.skeleton.canonical]
-            tracked[k] += ok[:, joints].all(axis=1).sum() if joints else len(span)
+        lost = (motion.tracking[span] != TRACKED).astype(np.int64)            # (frames, J)
+        tracked += (lost @ figure_joint_mask(motion.skeleton).T == 0).sum(axis=0)  # no needed joint lost
     return tracked / max(frames, 1)
 
 

@@ -164,3 +164,26 @@ def test_figures_of_joints_the_sensor_mostly_guessed_are_not_matched(setting):
                             tables.figure_scale)
     assert seen.unreliable == targets.unreliable == {}
     assert np.allclose(seen.confidence, targets.confidence)
+
+
+def test_tracked_shares_count_the_frames_in_which_every_joint_of_a_figure_was_tracked():
+    """The share per figure is that of the cycles' frames with all its joints tracked: a knee figure needs
+    hip, knee and ankle, so losing the ankle in a third of the frames lowers the knee's share, not the hip's."""
+    from motion.motion import INFERRED, NOT_TRACKED, TRACKED
+    from synthesis.targets import ALL_NAMES, tracked_shares
+
+    query = generate_walker(with_changes(WalkerParams.random(72), height_m=1.70), duration_s=4.0)
+    sk = query.skeleton
+    tracking = np.full((query.n_frames, len(sk.names)), TRACKED, dtype=np.int8)
+    tracking[::3, sk.canonical["left_ankle"]] = INFERRED
+    tracking[1::4, sk.canonical["right_elbow"]] = NOT_TRACKED
+    segments = read_query(query.copy(tracking=tracking)).segments
+    shares = dict(zip(ALL_NAMES, tracked_shares(segments), strict=True))
+    span = np.unique(np.concatenate([np.arange(int(c.start_frame), int(np.ceil(c.end_frame)) + 1)
+                                     for _, found in segments for c in found]))
+    ankle_seen = np.mean(tracking[span, sk.canonical["left_ankle"]] == TRACKED)
+    elbow_seen = np.mean(tracking[span, sk.canonical["right_elbow"]] == TRACKED)
+    assert shares["left_knee_amplitude"] == pytest.approx(ankle_seen) and ankle_seen < 0.7
+    assert shares["right_forearm_phase"] == pytest.approx(elbow_seen) and elbow_seen < 0.8
+    assert shares["left_hip_offset"] == shares["right_knee_phase"] == shares["trunk_lean"] == 1.0
+    assert shares["step_width_per_leg"] == pytest.approx(ankle_seen)
