@@ -13,11 +13,12 @@ orientation, and the correction fades in and out over a few frames around each i
 from __future__ import annotations
 
 from collections.abc import Sequence
+from functools import lru_cache
 
 import numpy as np
 from scipy.ndimage import gaussian_filter1d
 
-from motion import Motion
+from motion import Motion, Skeleton
 from motion.contacts import (
     HEIGHT_TOL,
     SIDES,
@@ -201,22 +202,30 @@ def plant_feet_at(motion: Motion, height_tols: Sequence[float], speed_tol: float
     return [motion.copy(rotations=stacked.rotations[i * F:(i + 1) * F]) for i in range(n)]
 
 
+@lru_cache(maxsize=64)
+def _leg_hierarchy(skeleton: Skeleton) -> tuple[np.ndarray, np.ndarray, np.ndarray, list[np.ndarray]]:
+    """The legs' part of a skeleton's hierarchy as :func:`_legs_moved` hangs it from an unturned root at
+    0: (the hips' parents, the joints of the hips' subtrees parents first, each hung joint's parent in the
+    part, the part's levels), kept per skeleton since it is the same for every planting pass."""
+    hips = [skeleton.canonical[f"{side}_hip"] for side in SIDES if f"{side}_hip" in skeleton.canonical]
+    below = np.zeros(skeleton.n_joints, dtype=bool)
+    below[np.concatenate([skeleton.subtree(h) for h in hips])] = True
+    anchors = np.unique(skeleton.parents[hips])
+    levels = [level[below[level]] for level in skeleton.levels if below[level].any()]  # parents before children
+    legs = np.concatenate(levels)
+    where = np.zeros(skeleton.n_joints, dtype=np.int64)
+    where[np.concatenate([anchors, legs])] = np.arange(1, len(anchors) + len(legs) + 1)
+    parents = np.concatenate([[-1], np.zeros(len(anchors), dtype=np.int64), where[skeleton.parents[legs]]])
+    return anchors, legs, parents, [where[anchors], *(where[level] for level in levels)]
+
+
 def _legs_moved(planted: Motion, kinematics: Kinematics) -> Kinematics:
     """The kinematics of a planting from those of the motion it planted: only the hips and the joints
     below them are redone, by the forward kinematics of that part of the hierarchy hung from an unturned
     root at the origin, under which the hips' parents carry their world poses; every figure is the one a
     whole forward kinematics pass gives, bit for bit."""
     sk = planted.skeleton
-    hips = [sk.canonical[f"{side}_hip"] for side in SIDES if f"{side}_hip" in sk.canonical]
-    below = np.zeros(sk.n_joints, dtype=bool)
-    below[hips] = True
-    for level in sk.levels:
-        below[level] |= below[sk.parents[level]]
-    anchors = np.unique(sk.parents[hips])
-    levels = [level[below[level]] for level in sk.levels if below[level].any()]  # parents before children
-    legs = np.concatenate(levels)
-    where = np.zeros(sk.n_joints, dtype=np.int64)
-    where[np.concatenate([anchors, legs])] = np.arange(1, len(anchors) + len(legs) + 1)
+    anchors, legs, parents, levels = _leg_hierarchy(sk)
     glob, positions = kinematics
     F = len(glob)
     local = np.concatenate([np.broadcast_to([0.0, 0.0, 0.0, 1.0], (F, 1, 4)), glob[:, anchors],
@@ -224,9 +233,7 @@ def _legs_moved(planted: Motion, kinematics: Kinematics) -> Kinematics:
     offsets = sk.offsets[legs] if planted.local_translations is None else planted.local_translations[:, legs]
     offsets = np.concatenate([np.zeros((F, 1, 3)), positions[:, anchors], np.broadcast_to(offsets, (F, len(legs), 3))],
                              axis=1)
-    parents = np.concatenate([[-1], np.zeros(len(anchors), dtype=np.int64), where[sk.parents[legs]]])
-    leg_glob, leg_pos = forward_chain(parents, [where[anchors], *(where[level] for level in levels)], local,
-                                      offsets, np.zeros((F, 3)))
+    leg_glob, leg_pos = forward_chain(parents, levels, local, offsets, np.zeros((F, 3)))
     glob, positions = glob.copy(), positions.copy()
     glob[:, legs], positions[:, legs] = leg_glob[:, len(anchors) + 1:], leg_pos[:, len(anchors) + 1:]
     return glob, positions
