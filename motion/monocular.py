@@ -5,7 +5,8 @@ MediaPipe's "world" landmarks are metric but centred between the hips, in the ca
 never travels. The steps, in order, each small and separate (they are to move onto the motion core's
 capture-cleaning pipeline): stretches with the person in view (:func:`_stretches`), image-plane x, y with
 the model's depth (:func:`image_plane_world`), one-frame spikes removed (:func:`remove_spikes`), leg labels
-made continuous (:func:`leg_label_flips` for jumps, :func:`leg_phase_swaps` for the stride's rhythm), the
+made continuous (:func:`leg_label_flips` for jumps, :func:`leg_phase_swaps` for the stride's rhythm), in a
+side view the knees and feet the model drew as one where the legs pass drawn apart (:func:`unmerge_legs`), the
 legs' depth rebuilt for an oblique walk (:func:`oblique_angle`, :func:`sagittal_depth`), scale from the
 person's height, a zero-phase low-pass (:func:`motion.filters.lowpass`), travel rebuilt from the foot point
 on the ground (:func:`stance_travel`, the same for a fixed, panning or hand-held camera because the pose
@@ -63,6 +64,9 @@ CROSSING_SHARE = 0.25        # the rhythm is clear of a crossing above this shar
 CROSSING_DEPTH = 0.3         # a crossing of the legs: the feet's separation dips below this share of its typical size
 CROSSING_GAP = (0.6, 1.5)    # consecutive crossings this many half strides apart are regular
 MIN_REGULAR_CROSSINGS = 4    # crossings in a row, regularly spaced, from which they decide the labels
+MERGE_SHANK_SHARE = 0.2      # side view: knees (or ankles) nearer each other than this share of the shank are drawn as one
+#: The joints the model merges where the legs pass (those of the knee angle), each with what moves with it.
+_MERGING_PARTS = {"knee": ("knee",), "ankle": ("ankle", "heel", "foot_index")}
 SCALE_SMOOTH_S = 0.5         # σ of the smoothing of the image → metres scale
 MAX_FOOT_SPEED = 3.0         # m/s relative to the pelvis; faster is a label glitch (clipped)
 STANCE_SMOOTH_S = 0.04       # σ of the smoothing of the feet's velocities relative to the pelvis
@@ -506,6 +510,46 @@ def label_legs(world: np.ndarray, landmarks: tuple[str, ...], fps: float) -> np.
     return world
 
 
+def unmerge_legs(world: np.ndarray, landmarks: tuple[str, ...]) -> np.ndarray:
+    """``world`` (F, L, 3) of a side view with the knees' and the ankles' image-plane x, y drawn apart again
+    where the pose model drew the two legs as one.
+
+    Where one leg passes the other (twice a stride) the model often puts both knees, or both ankles, on
+    one point between the two for a quarter of a stride, mostly while the far leg swings behind the
+    standing one: the swinging knee then looks 15-25° straighter at its peak and the standing one bent
+    (rendered side views: knee separation 0.02-0.07 shank lengths for 8 frames where the walk's was
+    0.2-0.4). Where the knees really pass, their separation goes through zero within a frame or two,
+    nearly linearly. So wherever a pair is nearer than ``MERGE_SHANK_SHARE`` of the shank (median image
+    length, knee to ankle) the pair's mean is kept (the merged point lies between the two) and its
+    separation, left minus right as a vector, is interpolated linearly from the frames around it where
+    the two are seen apart; a real crossing changes little. A foot moves with its ankle. Only merges across
+    which the legs have changed places (the separation's sign flips) are a passing: where they come back
+    on the same side the labels disagree or nothing passed (standing, turning), and nothing is invented.
+    Side views only: obliquely the legs' image overlaps for longer without the model merging them."""
+    out = world.copy()
+    knee_to_ankle = [world[:, landmarks.index(f"{s}_ankle"), :2] - world[:, landmarks.index(f"{s}_knee"), :2]
+                     for s in ("left", "right")]
+    shank = np.nanmedian(np.linalg.norm(knee_to_ankle, axis=-1))
+    for part, carried in _MERGING_PARTS.items():
+        left, right = landmarks.index(f"left_{part}"), landmarks.index(f"right_{part}")
+        separation = world[:, left, :2] - world[:, right, :2]
+        size = np.linalg.norm(separation, axis=1)
+        apart = size >= MERGE_SHANK_SHARE * shank
+        # merged frames with frames seen apart on both sides (at the stretch's ends there is nothing to go by)
+        merged = (size < MERGE_SHANK_SHARE * shank) & (np.cumsum(apart) > 0) & (np.cumsum(apart[::-1])[::-1] > 0)
+        for start, stop in true_runs(merged):
+            if not np.dot(separation[start - 1], separation[stop]) < 0:   # the legs did not change places
+                merged[start:stop] = False
+        if not merged.any():
+            continue
+        middle = 0.5 * (world[:, left, :2] + world[:, right, :2])
+        separation = _fill_nan_rows(np.where(merged[:, None], np.nan, separation))
+        for side, half in (("left", 0.5), ("right", -0.5)):
+            moved = middle + half * separation - world[:, landmarks.index(f"{side}_{part}"), :2]
+            out[:, [landmarks.index(f"{side}_{p}") for p in carried], :2] += moved[:, None]
+    return out
+
+
 def oblique_angle(world: np.ndarray, model_world: np.ndarray, landmarks: tuple[str, ...], fps: float) -> np.ndarray:
     """(F,) the walk's angle α to the image plane (radians, 0 for a side view, at most ``MAX_OBLIQUE_DEG``)
     from the shoulders' width: the shoulder line is square to the walk, so the image shows its width W
@@ -587,6 +631,9 @@ def _stretch_motion(track, shift: np.ndarray, stretch: tuple[int, int], scale: f
     rate = 1.0 / max(float(np.median(np.diff(times))), 1e-3) if len(times) > 1 else 30.0
     world = label_legs(remove_spikes(image_plane_world(track, stretch), rate), track.landmarks, rate)
     angle = oblique_angle(world, track.world[a:b], track.landmarks, rate)
+    side_on = np.degrees(np.median(angle)) <= 90.0 - VIEW_SIDE_DEG
+    if side_on:
+        world = unmerge_legs(world, track.landmarks)
     world = sagittal_depth(world, track.landmarks, angle, _depth_sign(track, shift, stretch, rate)) * scale
     visibility = track.image[a:b, :, 2]
     camera_up = world @ np.diag([1.0, -1.0, -1.0])          # x right, y up, z towards the camera
@@ -603,7 +650,6 @@ def _stretch_motion(track, shift: np.ndarray, stretch: tuple[int, int], scale: f
                                                "filters": smoothed.meta["filters"]})
     floor = estimate_floor(hip_centred)
     travel = stance_travel(hip_centred, floor.normal, image_speed)
-    side_on = np.degrees(np.median(angle)) <= 90.0 - VIEW_SIDE_DEG
     if side_on and _camera_motion(track, shift, stretch) <= CAMERA_MOTION_SHARE:
         travel[:, 0] = _still_camera_across(_resample(times, image_across(track, stretch) * scale, grid), fps)
     camera = hip_centred.copy(positions=positions + travel[:, None, :])

@@ -37,6 +37,7 @@ from motion.monocular import (
     sagittal_depth,
     stance_travel,
     stride_frequency,
+    unmerge_legs,
 )
 from motion.motion import Motion
 from motion.names import MEDIAPIPE_POSE_LANDMARKS
@@ -177,6 +178,56 @@ def test_legs_bounced_at_every_crossing_are_found_from_the_crossings():
     # feet that never meet in the image (a front view: side by side, swaying): nothing is exchanged
     apart_feet = _legs(0.12 + 0.04 * np.sin(2 * np.pi * 0.93 * t)) + jitter
     assert not leg_crossing_swaps(apart_feet, MEDIAPIPE_POSE_LANDMARKS, fps).any()
+
+
+def _side_view_legs() -> np.ndarray:
+    """Landmarks (F, 33, 3) of a procedural walker's legs as a side view shows them: x along the walk, y
+    down, from the pelvis (the heel at the ankle, the foot index at the toe)."""
+    positions = _walker_positions()
+    relative = positions - positions[:, _NAMES.index("pelvis")][:, None]
+    world = np.zeros((len(positions), len(MEDIAPIPE_POSE_LANDMARKS), 3))
+    for side in ("left", "right"):
+        for landmark, joint in (("hip", "hip"), ("knee", "knee"), ("ankle", "ankle"), ("heel", "ankle"),
+                                ("foot_index", "toe")):
+            world[:, MEDIAPIPE_POSE_LANDMARKS.index(f"{side}_{landmark}")] = (
+                relative[:, _NAMES.index(f"{side}_{joint}")][:, [2, 1, 0]] * [1, -1, 1])
+    return world
+
+
+def _knee_angles(world: np.ndarray) -> np.ndarray:
+    """(2 F,) both knees' flexion in the image plane, degrees."""
+    angles = []
+    for side in ("left", "right"):
+        hip, knee, ankle = (world[:, MEDIAPIPE_POSE_LANDMARKS.index(f"{side}_{p}"), :2] for p in ("hip", "knee", "ankle"))
+        thigh, shank = knee - hip, ankle - knee
+        cross = thigh[:, 0] * shank[:, 1] - thigh[:, 1] * shank[:, 0]
+        angles.append(np.degrees(np.arctan2(np.abs(cross), np.einsum("fk,fk->f", thigh, shank))))
+    return np.concatenate(angles)
+
+
+def test_legs_drawn_as_one_where_they_pass_are_drawn_apart_again():
+    """Where the legs pass each other in a side view the pose model often puts both knees (or both feet)
+    on their mean for a few frames: the swinging knee looks straighter, the standing one bent. The pair's
+    separation is interpolated across, its mean kept; legs that really pass are left nearly as they are."""
+    names = MEDIAPIPE_POSE_LANDMARKS
+    world = _side_view_legs()
+    merged = world.copy()
+    for part, carried, half in (("knee", ("knee",), 3), ("ankle", ("ankle", "heel", "foot_index"), 2)):
+        left, right = names.index(f"left_{part}"), names.index(f"right_{part}")
+        for crossing in np.flatnonzero(np.diff(np.sign(world[:, left, 0] - world[:, right, 0]))):
+            rows = slice(max(crossing - half, 0), crossing + half + 1)   # 7 frames at the knees, 5 at the feet
+            middle = 0.5 * (world[rows, left, :2] + world[rows, right, :2])
+            for p in carried:
+                for side, joint in (("left", left), ("right", right)):
+                    merged[rows, names.index(f"{side}_{p}"), :2] += middle - world[rows, joint, :2]
+    true = _knee_angles(world)
+
+    def knee_error(legs: np.ndarray) -> float:
+        return float(np.sqrt(np.mean((_knee_angles(legs) - true) ** 2)))
+
+    assert knee_error(merged) > 8.0                        # 10.7° RMS
+    assert knee_error(unmerge_legs(merged, names)) < 4.0   # 2.8°
+    assert knee_error(unmerge_legs(world, names)) < 1.0    # 0.5°: real crossings barely change
 
 
 def test_an_oblique_walks_angle_comes_from_the_shoulders_and_gives_the_legs_depth():
@@ -437,6 +488,8 @@ def test_rendered_walk_is_captured_like_the_walk_that_drew_it(tmp_path):
     # 2.5 % here (the first rebuild: 40 %, its forwards sign flipping for a few frames with the panning
     # camera); the 10 % goal is checked over the full set by bench/capture.py, this bound catches a relapse
     assert found.stride_error <= 0.15
+    # knee 11.9°, hip 6.5° here (10.0° and 5.6° before unmerge_legs, which lowers the side views' knee error
+    # over bench/capture.py's set and a held-out set, but not on this small render, whose labels are often wrong)
     assert found.knee_rms_deg <= 12 and found.hip_rms_deg <= 12
     for name, true in colours.items():
         assert delta_e(getattr(result.avatar.attributes, name), true) <= 12, name
