@@ -19,6 +19,8 @@ each video (with the avatar's height given) and is compared with the walk as the
    ``--speed [VIDEO ...]`` prints only these figures.
 
 Rendered videos and pose tracks are kept in --work (default /tmp/gaitweb-capture-bench) and reused.
+``--held-out`` runs the same on a second set, eight other walks on eight other avatars (``HELD_OUT_WALKS``),
+which no threshold of the rebuild was chosen on (default --work /tmp/gaitweb-capture-heldout).
 """
 
 from __future__ import annotations
@@ -62,15 +64,38 @@ AVATARS = [dict(zip(AVATAR_FIELDS, values, strict=True)) for values in (  # one 
     (1.92, 0.75, "male", "#8d5524", "#111111", "#27ae60", "#d8c99b", "#3b2a1e"),
     (1.70, 0.5, "female", "#f1c27d", "#a0522d", "#f1c40f", "#1f3a93", "#111111"),
 )]
+#: A held-out set (``--held-out``): eight other walks on eight other avatars, never used to choose the
+#: rebuild's thresholds (first run for unmerge_legs, after its threshold had been chosen on the set above).
+HELD_OUT_WALKS = {
+    "bandai2-normal": ("bandai_namco/dataset-2_walk_normal_001.bvh", 4.0),
+    "bandai1-happy": ("bandai_namco/dataset-1_walk_happy_001.bvh", 4.0),
+    "cmu07-01": ("cmu_mb_bvh_01-09/07_01.bvh", 4.0),
+    "bandai2-masculine": ("bandai_namco/dataset-2_walk_masculine_001.bvh", 4.0),
+    "bandai1-feminine": ("bandai_namco/dataset-1_walk_feminine_001.bvh", 4.0),
+    "bandai2-youthful": ("bandai_namco/dataset-2_walk_youthful_001.bvh", 4.0),
+    "cmu02-01": ("cmu_mb_bvh_01-09/02_01.bvh", 4.0),
+    "cmu12-01": ("cmu_bvh_misc/cmu_12_01_walk.bvh", 4.0),
+}
+HELD_OUT_AVATARS = [dict(zip(AVATAR_FIELDS, values, strict=True)) for values in (  # heights 1.57-1.90 m
+    (1.75, 0.6, "male", "#c68642", "#1a1a1a", "#2980b9", "#333333", "#eeeeee"),
+    (1.62, 0.4, "female", "#f5d0b0", "#8b4513", "#8e44ad", "#c8b68e", "#222222"),
+    (1.83, 0.55, "male", "#e0ac69", "#3b2a20", "#16a085", "#1c1c3c", "#7f4f24"),
+    (1.68, 0.5, "female", "#8d5524", "#111111", "#d35400", "#5d6d7e", "#f0f0f0"),
+    (1.57, 0.45, "female", "#f1c27d", "#4b3621", "#e84393", "#2d3436", "#dfe6e9"),
+    (1.90, 0.7, "male", "#e8b896", "#6b4423", "#f39c12", "#2e86de", "#2d3436"),
+    (1.72, 0.5, "male", "#c68642", "#111111", "#ecf0f1", "#4a3b2a", "#111111"),
+    (1.65, 0.6, "female", "#8d5524", "#2b1d14", "#1abc9c", "#111111", "#c0392b"),
+)]
 COLOURS = ("skin", "hair", "top", "bottom", "shoes")
 SPEED_VIDEO = DATA / "video" / "sports2d_side.mp4"   # real, 1280×720, 30 fps, 13.4 s
 VIEWS = [("side", "fixed"), ("side", "pan"), ("three-quarter", "fixed"), ("three-quarter", "pan")]
 
 
-def cases(quick: bool) -> list[tuple[Case, float]]:
+def cases(quick: bool, held_out: bool = False) -> list[tuple[Case, float]]:
+    """The cases to render (walk × view × camera) with the seconds of each walk rendered."""
     out = []
-    walks = list(WALKS.items())[: 2 if quick else None]
-    for (name, (path, seconds)), avatar in zip(walks, AVATARS, strict=False):
+    walks = list((HELD_OUT_WALKS if held_out else WALKS).items())[: 2 if quick else None]
+    for (name, (path, seconds)), avatar in zip(walks, HELD_OUT_AVATARS if held_out else AVATARS, strict=False):
         for view, camera in VIEWS[: 2 if quick else None]:
             tag = f"{name}-{'side' if view == 'side' else 'oblique'}-{camera}"
             out.append((Case(tag, str(MOCAP / path), avatar, view, camera), seconds))
@@ -216,7 +241,9 @@ def _fmt(x: float, pct: bool = False) -> str:
 def main(argv: list[str] | None = None) -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--quick", action="store_true", help="2 walks × side views only")
-    parser.add_argument("--work", type=Path, default=Path("/tmp/gaitweb-capture-bench"))
+    parser.add_argument("--held-out", action="store_true",
+                        help="the held-out set: 8 other walks on 8 other avatars (default --work /tmp/gaitweb-capture-heldout)")
+    parser.add_argument("--work", type=Path, default=None, help="renders and pose tracks (default /tmp/gaitweb-capture-bench)")
     parser.add_argument("--json", type=Path, default=None, help="also write the rows here")
     parser.add_argument("--speed", type=Path, nargs="*", default=None, metavar="VIDEO",
                         help="only the speed figures, on these videos (default: the first case's render and the "
@@ -224,14 +251,15 @@ def main(argv: list[str] | None = None) -> None:
     args = parser.parse_args(argv)
     if not MOCAP.is_dir():
         sys.exit(f"shared data not found at {MOCAP}")
+    args.work = args.work or Path("/tmp/gaitweb-capture-heldout" if args.held_out else "/tmp/gaitweb-capture-bench")
     args.work.mkdir(parents=True, exist_ok=True)
-    speed_videos = args.speed or [args.work / f"{cases(args.quick)[0][0].name}.mp4", SPEED_VIDEO]
+    speed_videos = args.speed or [args.work / f"{cases(args.quick, args.held_out)[0][0].name}.mp4", SPEED_VIDEO]
     if args.speed is not None:
         for video in speed_videos:
             print_speed(speed(video))
         return
     rows = []
-    for case, seconds in cases(args.quick):
+    for case, seconds in cases(args.quick, args.held_out):
         case = Case(case.name, _cut(case.motion_path, seconds, args.work), case.avatar, case.view, case.camera)
         row = run_case(case, args.work)
         rows.append(row)
@@ -261,7 +289,7 @@ def main(argv: list[str] | None = None) -> None:
         values = np.array([r["delta_e"][name] for r in rows])
         print(f"| {name} | {np.median(values):.1f} | {values.max():.1f} | {int((values <= 12).sum())}/{len(values)} |")
     reid = reidentification(rows)
-    print(f"\nrank-1 re-identification among {len(WALKS) if not args.quick else 2} walks: side {reid['side']:.2f}, "
+    print(f"\nrank-1 re-identification among {len({r['walk'] for r in rows})} walks: side {reid['side']:.2f}, "
           f"oblique {reid['oblique']:.2f} (chance {reid['chance']:.2f})")
     figures = [speed(video) for video in speed_videos]
     for line in figures:
