@@ -242,8 +242,10 @@ def main(argv: list[str] | None = None) -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--quick", action="store_true", help="2 walks × side views only")
     parser.add_argument("--held-out", action="store_true",
-                        help="the held-out set: 8 other walks on 8 other avatars (default --work /tmp/gaitweb-capture-heldout)")
-    parser.add_argument("--work", type=Path, default=None, help="renders and pose tracks (default /tmp/gaitweb-capture-bench)")
+                        help="the held-out set: 8 other walks on 8 other avatars "
+                             "(default --work /tmp/gaitweb-capture-heldout)")
+    parser.add_argument("--work", type=Path, default=None,
+                        help="renders and pose tracks (default /tmp/gaitweb-capture-bench)")
     parser.add_argument("--json", type=Path, default=None, help="also write the rows here")
     parser.add_argument("--speed", type=Path, nargs="*", default=None, metavar="VIDEO",
                         help="only the speed figures, on these videos (default: the first case's render and the "

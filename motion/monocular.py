@@ -64,7 +64,7 @@ CROSSING_SHARE = 0.25        # the rhythm is clear of a crossing above this shar
 CROSSING_DEPTH = 0.3         # a crossing of the legs: the feet's separation dips below this share of its typical size
 CROSSING_GAP = (0.6, 1.5)    # consecutive crossings this many half strides apart are regular
 MIN_REGULAR_CROSSINGS = 4    # crossings in a row, regularly spaced, from which they decide the labels
-MERGE_SHANK_SHARE = 0.2      # side view: knees (or ankles) nearer each other than this share of the shank are drawn as one
+MERGE_SHANK_SHARE = 0.2      # side view: knees (or ankles) nearer than this share of the shank are drawn as one
 #: The joints the model merges where the legs pass (those of the knee angle), each with what moves with it.
 _MERGING_PARTS = {"knee": ("knee",), "ankle": ("ankle", "heel", "foot_index")}
 SCALE_SMOOTH_S = 0.5         # σ of the smoothing of the image → metres scale
@@ -516,16 +516,18 @@ def unmerge_legs(world: np.ndarray, landmarks: tuple[str, ...]) -> np.ndarray:
 
     Where one leg passes the other (twice a stride) the model often puts both knees, or both ankles, on
     one point between the two for a quarter of a stride, mostly while the far leg swings behind the
-    standing one: the swinging knee then looks 15-25° straighter at its peak and the standing one bent
-    (rendered side views: knee separation 0.02-0.07 shank lengths for 8 frames where the walk's was
-    0.2-0.4). Where the knees really pass, their separation goes through zero within a frame or two,
-    nearly linearly. So wherever a pair is nearer than ``MERGE_SHANK_SHARE`` of the shank (median image
-    length, knee to ankle) the pair's mean is kept (the merged point lies between the two) and its
-    separation, left minus right as a vector, is interpolated linearly from the frames around it where
-    the two are seen apart; a real crossing changes little. A foot moves with its ankle. Only merges across
-    which the legs have changed places (the separation's sign flips) are a passing: where they come back
-    on the same side the labels disagree or nothing passed (standing, turning), and nothing is invented.
-    Side views only: obliquely the legs' image overlaps for longer without the model merging them."""
+    standing one: the swinging knee then looks 15-22° straighter at its peak and the standing one bent
+    (a rendered side view: knee separation 0.02-0.07 shank lengths for 7 frames, in which the walk's knees
+    passed once, 0.16-0.41 on either side). Where the knees really pass, their separation goes through
+    zero within two or three frames, nearly linearly. So wherever a pair is nearer than ``MERGE_SHANK_SHARE``
+    of the shank (median image length, knee to ankle) the pair's mean is kept (the merged point lies
+    between the two) and its separation, left minus right as a vector, is interpolated linearly from the
+    frames around it where the two are seen apart; a real crossing changes little. A foot moves with its
+    ankle. Only merges across which the legs have changed places (the separation's sign flips) are a
+    passing: where they come back on the same side the labels disagree or nothing passed (standing,
+    turning), and nothing is invented.
+    Side views only: on the oblique renders it made the knee curves worse (bench/capture.py, fixed camera:
+    7.2° -> 9.0° RMS, held-out set 9.0° -> 12.5°)."""
     out = world.copy()
     knee_to_ankle = [world[:, landmarks.index(f"{s}_ankle"), :2] - world[:, landmarks.index(f"{s}_knee"), :2]
                      for s in ("left", "right")]
@@ -536,7 +538,8 @@ def unmerge_legs(world: np.ndarray, landmarks: tuple[str, ...]) -> np.ndarray:
         size = np.linalg.norm(separation, axis=1)
         apart = size >= MERGE_SHANK_SHARE * shank
         # merged frames with frames seen apart on both sides (at the stretch's ends there is nothing to go by)
-        merged = (size < MERGE_SHANK_SHARE * shank) & (np.cumsum(apart) > 0) & (np.cumsum(apart[::-1])[::-1] > 0)
+        bounded = (np.cumsum(apart) > 0) & (np.cumsum(apart[::-1])[::-1] > 0)
+        merged = (size < MERGE_SHANK_SHARE * shank) & bounded
         for start, stop in true_runs(merged):
             if not np.dot(separation[start - 1], separation[stop]) < 0:   # the legs did not change places
                 merged[start:stop] = False

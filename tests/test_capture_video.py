@@ -198,7 +198,8 @@ def _knee_angles(world: np.ndarray) -> np.ndarray:
     """(2 F,) both knees' flexion in the image plane, degrees."""
     angles = []
     for side in ("left", "right"):
-        hip, knee, ankle = (world[:, MEDIAPIPE_POSE_LANDMARKS.index(f"{side}_{p}"), :2] for p in ("hip", "knee", "ankle"))
+        hip, knee, ankle = (world[:, MEDIAPIPE_POSE_LANDMARKS.index(f"{side}_{p}"), :2]
+                            for p in ("hip", "knee", "ankle"))
         thigh, shank = knee - hip, ankle - knee
         cross = thigh[:, 0] * shank[:, 1] - thigh[:, 1] * shank[:, 0]
         angles.append(np.degrees(np.arctan2(np.abs(cross), np.einsum("fk,fk->f", thigh, shank))))
