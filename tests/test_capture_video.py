@@ -490,7 +490,9 @@ def test_rendered_walk_is_captured_like_the_walk_that_drew_it(tmp_path):
     # camera); the 10 % goal is checked over the full set by bench/capture.py, this bound catches a relapse
     assert found.stride_error <= 0.15
     # knee 11.9°, hip 6.5° here (10.0° and 5.6° before unmerge_legs, which lowers the side views' knee error
-    # over bench/capture.py's set and a held-out set, but not on this small render, whose labels are often wrong)
-    assert found.knee_rms_deg <= 12 and found.hip_rms_deg <= 12
+    # over bench/capture.py's set and a held-out set, but not on this small render, whose labels are often
+    # wrong); the 8° goal is checked over those sets, this bound catches a relapse (a label or depth failure
+    # costs 20° and more), with room for another CPU's pose-model arithmetic
+    assert found.knee_rms_deg <= 13 and found.hip_rms_deg <= 12
     for name, true in colours.items():
         assert delta_e(getattr(result.avatar.attributes, name), true) <= 12, name
