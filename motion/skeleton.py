@@ -115,7 +115,7 @@ class Skeleton:
         return inside
 
     def subtree(self, joint: int) -> np.ndarray:
-        """The joint and every joint below it, in topological order."""
+        """The joint and every joint below it, in index order."""
         return np.flatnonzero(self._ancestry[:, joint])
 
     @cached_property

@@ -21,6 +21,7 @@ import numpy as np
 from analysis.descriptor import CycleLike, fit_sinusoids
 from motion import Motion, Skeleton
 from motion.quaternions import cross
+from motion.signal import norm_last
 
 FIGURE_NAMES: tuple[str, ...] = (
     *(f"{side}_knee_{part}" for side in ("left", "right") for part in ("amplitude", "phase", "offset")),
@@ -40,12 +41,6 @@ def _joints(skeleton: Skeleton) -> dict[str, int]:
     return index
 
 
-def _norm(v: np.ndarray) -> np.ndarray:
-    """Lengths of 3-vectors along the last axis: ``np.linalg.norm(v, axis=-1)`` without its dispatch, which
-    costs more than the sum on a cycle's samples."""
-    return np.sqrt(np.add.reduce(v * v, axis=-1))
-
-
 def figures_of_samples(pos: np.ndarray, forward: np.ndarray, skeleton: Skeleton, leg_m: float) -> np.ndarray:
     """Per-cycle figures (C, 8) from joint positions at uniform phases of each cycle (C, S, J, 3) (the
     first sample at the cycle's starting toe-off, the last before its end) and each cycle's unit
@@ -56,7 +51,7 @@ def figures_of_samples(pos: np.ndarray, forward: np.ndarray, skeleton: Skeleton,
     for side in ("left", "right"):
         thigh = pos[:, :, j[f"{side}_knee"]] - pos[:, :, j[f"{side}_hip"]]
         shank = pos[:, :, j[f"{side}_ankle"]] - pos[:, :, j[f"{side}_knee"]]
-        cosine = np.einsum("csk,csk->cs", -thigh, shank) / (_norm(thigh) * _norm(shank))
+        cosine = np.einsum("csk,csk->cs", -thigh, shank) / (norm_last(thigh) * norm_last(shank))
         rows.append(fit_sinusoids(np.pi - np.arccos(np.clip(cosine, -1.0, 1.0)), phase))
     lateral = cross(_UP, forward)
     ankles = pos[:, :, j["left_ankle"]] - pos[:, :, j["right_ankle"]]
@@ -83,7 +78,7 @@ def motion_figures(motion: Motion, cycles: Sequence[CycleLike], leg_m: float) ->
     j = _joints(motion.skeleton)
     root = samples[:, :, j["pelvis"]] if j["pelvis"] >= 0 else samples[:, :, [j["left_hip"], j["right_hip"]]].mean(2)
     travel = (root[:, -1] - root[:, 0]) * np.array([1.0, 0.0, 1.0])
-    norm = _norm(travel)[:, None]
+    norm = norm_last(travel)[:, None]
     forward = np.where(norm > 1e-6, travel / np.maximum(norm, 1e-9), np.array([0.0, 0.0, 1.0]))
     return figures_of_samples(samples, forward, motion.skeleton, leg_m)
 

@@ -359,10 +359,16 @@ def on_skeleton(cycle: PhaseCycle, skeleton: Skeleton) -> PhaseCycle:
     return replace(cycle, skeleton=skeleton, root=cycle.root * ratio)
 
 
+def _looped_frames(first: int, per_cycle: int, n_cycles: int) -> np.ndarray:
+    """Frame indices of ``n_cycles`` copies of the cycle of ``per_cycle`` frames from ``first``, and its first
+    frame once more at the end (the clip's closing frame)."""
+    one = np.arange(first, first + per_cycle)
+    return np.concatenate([np.tile(one, n_cycles), one[:1]])
+
+
 def _tiled_root(root: np.ndarray, stride: float, n_cycles: int) -> np.ndarray:
-    """``n_cycles`` copies of one cycle's root path (Fc, 3), each one stride further, and the first position
-    once more at the end (the clip's closing frame)."""
-    pos = np.concatenate([np.tile(root, (n_cycles, 1)), root[:1]])
+    """The root path of :func:`_looped_frames` from one cycle's (Fc, 3), each copy one stride further."""
+    pos = root[_looped_frames(0, len(root), n_cycles)]
     pos[:, 2] += (np.arange(len(pos)) // len(root)) * stride
     return pos
 
@@ -381,18 +387,15 @@ def looped_motion(cycle: PhaseCycle, n_cycles: int, fps: float = OUTPUT_FPS) -> 
     root = three.root_positions[middle] + shift
     stride = float(root[-1, 2] - root[0, 2])
     root -= np.array([0.0, 0.0, root[0, 2]])
-    frames = np.concatenate([np.tile(np.arange(per_cycle, 2 * per_cycle), 3), [per_cycle]])  # the middle, tiled
-    unplanted = three.reposed(frames, _tiled_root(root[:-1], stride, 3))
+    unplanted = three.reposed(_looped_frames(per_cycle, per_cycle, 3), _tiled_root(root[:-1], stride, 3))
     planting = "planted"
     for planted in plant_feet_at(unplanted, (HEIGHT_TOL, HEIGHT_TOL / 2)):  # the first that keeps the thighs
         if thigh_change(unplanted, planted, middle) <= MAX_PLANTING_CHANGE:
             break
     else:  # leg IK would walk another gait (a low-swinging foot taken for a stance): keep the corrected root only
         planted, planting = unplanted, "not pinned by IK: it would have changed the thighs' swing"
-    pose = planted.rotations[middle][:-1]
-    rotations = np.concatenate([np.tile(pose, (n_cycles, 1, 1)), pose[:1]])
-    motion = Motion(cycle.skeleton, fps, rotations=rotations, root_positions=_tiled_root(root[:-1], stride, n_cycles),
-                    format="synthesis")
+    motion = Motion(cycle.skeleton, fps, rotations=planted.rotations[_looped_frames(per_cycle, per_cycle, n_cycles)],
+                    root_positions=_tiled_root(root[:-1], stride, n_cycles), format="synthesis")
     motion.meta.update({"cycle_frames": per_cycle, "cycle_duration_s": per_cycle / fps, "stride_m": stride,
                         "planting": planting})
     return motion
@@ -443,8 +446,7 @@ def jerk(motion: Motion) -> float:
 
 def output_figures(motion: Motion) -> np.ndarray:
     """The descriptor and the extra figures (32,) of a looped synthesized motion over its known cycles; of
-    one cycle, its own rows (the mean and the median over cycles would only add scipy's circular mean and
-    numpy's median of one value)."""
+    one cycle, its own rows as they are (a circular mean of one phase would only round it)."""
     per_cycle = motion.meta["cycle_frames"]
     known = [SimpleCycle("left", s, s + per_cycle) for s in range(0, motion.n_frames - per_cycle, per_cycle)]
     legs = motion.skeleton.leg_length()
