@@ -71,7 +71,7 @@ MAX_BLEND = 5
 K_FALLBACK = 5
 QUERY_CUTOFF_HZ = 6.0
 METHODS = ("gaitweb", "paper")
-MAX_PLANTING_CHANGE = 0.2  # rad: leg IK that swings a thigh further than this is pinning a swinging foot
+MAX_PLANTING_CHANGE = 0.35  # rad: leg IK that swings a thigh further than this is pinning a swinging foot
 MIN_CANDIDATES = 2
 
 _FIT_TABLES: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()

@@ -405,6 +405,17 @@ def test_gaitweb_output_from_a_kinect_file_read_back(shared_data, shared_walks, 
     assert d["gaitweb"] < d["paper"] and d["gaitweb"] < d["nearest"] and d["gaitweb"] < d["median"], d
 
 
+@pytest.mark.parametrize("query", ["kinect/andersson_kinectgait/Person006/1.txt",
+                                   "kinect/ucalgary_btlabs/sub5/Run1/subject5_Seq_1_Gen_F_GeometricPositions_N.csv"])
+def test_gaitweb_output_of_a_real_capture_stands_planted(shared_data, shared_walks, query):
+    """The edited blend's stances need the leg IK to turn a thigh by up to about 0.3 rad (its feet were
+    edited apart from the blend's root path); the IK is kept, not dropped for a skating output."""
+    motion, _ = synthesize(shared_data / query, shared_walks[0], None, quality=False)
+    skate = foot_skate(motion)
+    assert motion.meta["planting"] == "planted"
+    assert skate["contacts"] >= 6 and skate["max_m"] < 0.01, skate
+
+
 def test_gaitweb_output_keeps_the_query_cadence_and_stride(shared_data, shared_walks):
     from analysis.kinematics import kinematic_signature
 
