@@ -1,12 +1,14 @@
 """Synthesis latency, both methods: query file read → BVH written, for databases of 25 … 10,000 generated walkers.
 
-    .venv/bin/python bench/synthesis.py [--sizes 25 250 2500 10000] [--repeats 5] [--cache /tmp/gaitweb-bench]
+    .venv/bin/python bench/synthesis.py [--sizes 25 250 2500 10000] [--repeats 5] [--queries 5] [--cache /tmp/gaitweb-bench]
 
 The databases hold generated walkers (``motion.walker``; the first ``--distinct``, 1,000 by default) and,
 beyond that, random blends of three of them (as a crowd would make), cut and cached once in the database's
 packed format under ``--cache`` (built on the first run, reused afterwards; not part of the latency). The
-latency depends on the number of gaits and on the similar set, not on how the gaits were made. The query is a Kinect-v2-like CSV export of a walker that is in no database
-(``motion.noise``). The pair classifier is the analysis wing's MLP fitted on 200 walkers with perceptual
+latency depends on the number of gaits and on the similar set, not on how the gaits were made. The queries are Kinect-v2-like CSV exports of ``--queries`` walkers that are in no
+database (``motion.noise``; walker seeds 987,654 onwards), taken in turn, each ``--repeats`` times: one query
+alone is not the typical case (of the first ten, only the first needs the planting's second contact height,
+which doubles that stage). The pair classifier is the analysis wing's MLP fitted on 200 walkers with perceptual
 proxy labels. Figures: median wall and CPU time of ``synthesize`` over ``--repeats`` runs for the paper's
 method (the in-process baseline) and the gaitweb method (weight fit and cycle edit), stages, against the
 paper's 3–15 s and the goals (≤ 50 ms at 25 gaits, ≤ 1 s at 10,000; judged on CPU time, which a busy
@@ -20,6 +22,7 @@ called once per database gait instead of once for all.
 from __future__ import annotations
 
 import argparse
+import itertools
 import os
 import statistics
 import sys
@@ -119,7 +122,8 @@ def naive_blend(rotations: np.ndarray, weights: np.ndarray) -> np.ndarray:
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--sizes", type=int, nargs="+", default=[25, 250, 2500, 10000])
-    parser.add_argument("--repeats", type=int, default=5)
+    parser.add_argument("--repeats", type=int, default=5, help="runs of each query")
+    parser.add_argument("--queries", type=int, default=5, help="different query walkers, taken in turn")
     parser.add_argument("--cache", type=Path, default=Path(tempfile.gettempdir()) / "gaitweb-bench")
     parser.add_argument("--distinct", type=int, default=1000,
                         help="generated walkers; larger databases are filled with blends of three of them "
@@ -131,11 +135,14 @@ def main() -> None:
     train = GaitDatabase.from_motions([m for _, m in walks], ids=[s for s, _ in walks])
     model = train_pair_model(train.descriptors, distance_fn(train), train.ids)
     work = Path(tempfile.mkdtemp(prefix="gaitweb-bench-"))
-    query = work / "query_kinect.csv"
-    write_kinect_csv(kinect_capture(generate_walker(QUERY_SEED, duration_s=6.0), seed=1), query)
+    queries = [work / f"query_kinect_{k}.csv" for k in range(args.queries)]
+    for k, path in enumerate(queries):
+        write_kinect_csv(kinect_capture(generate_walker(QUERY_SEED + k, duration_s=6.0), seed=1), path)
+    query = queries[0]
     out = work / "out.bvh"
 
-    print(f"\nquery: {query.name} (Kinect-v2-like export, 6 s); output: 4 cycles BVH at 60 Hz")
+    print(f"\nqueries: {len(queries)} Kinect-v2-like exports (6 s each), each run {args.repeats} times, taken in turn; "
+          "output: 4 cycles BVH at 60 Hz")
     load = os.getloadavg()[0]
     print(f"load average {load:.1f} on {os.cpu_count()} CPUs (wall times inflate on a busy machine; CPU ms does not)")
     print(f"{'gaits':>7} {'method':>8}{'wall ms':>9}{'CPU ms':>8}{'similar':>9}{'blended':>9}{'first CPU ms':>14}"
@@ -144,11 +151,13 @@ def main() -> None:
         database = databases[n]
         baseline = None
         for method in ("paper", "gaitweb"):
-            def run(db=database, m=method):
-                return synthesize(query, db, model, method=m, output=out, quality=False)
+            order = itertools.cycle(queries)
+
+            def run(db=database, m=method, order=order):
+                return synthesize(next(order), db, model, method=m, output=out, quality=False)
 
             _, first, _ = timed(run, 1)  # warm-up (imports, caches, the gaitweb method's fit tables)
-            seconds, cpu, reports = timed(run, args.repeats)
+            seconds, cpu, reports = timed(run, args.repeats * len(queries))
             report = reports[-1][1]
             baseline = baseline or cpu
             stages = " ".join(f"{k}={1000 * statistics.median(r[1]['cpu_timings_s'][k] for r in reports):.1f}"

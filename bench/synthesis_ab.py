@@ -1,12 +1,12 @@
 """Paired synthesis latency of two source trees at 25 gaits, for a machine whose speed drifts within minutes.
 
-    .venv/bin/python bench/synthesis_ab.py BASELINE_TREE [CANDIDATE_TREE] [--rounds 40] [--batch 3]
+    .venv/bin/python bench/synthesis_ab.py BASELINE_TREE [CANDIDATE_TREE] [--rounds 40] [--batch 3] [--queries 1]
 
 e.g. a baseline checked out with ``git worktree add --detach /tmp/base <commit>``; the candidate defaults to
 this checkout. One long-lived worker process per tree imports that tree, builds the bench's proxy-label
-MLP and 6 s Kinect-v2-like query (as ``bench/synthesis.py``), opens the 25-gait bench database from
+MLP and ``--queries`` 6 s Kinect-v2-like queries (as ``bench/synthesis.py``'s), opens the 25-gait bench database from
 ``--cache`` (``bench/synthesis.py`` builds it) and synthesizes once per method to warm up. Then, for
-``--rounds`` rounds, each worker in turn runs ``--batch`` syntheses of each method (the paper's and the
+``--rounds`` rounds, each worker in turn runs ``--batch`` syntheses of each query by each method (the paper's and the
 gaitweb one; BVH written, no quality figures). Printed: per tree and method the median, quartiles and
 minimum CPU ms over all runs, and the median of the per-round ratios candidate / baseline, which cancels
 the machine's drift (the two batches of a round run seconds apart).
@@ -25,8 +25,9 @@ from pathlib import Path
 METHODS = ("gaitweb", "paper")
 
 
-def worker(tree: Path, database: Path) -> None:
-    """Serve lines ``<method> <n>`` on stdin: run ``synthesize`` n times, print the CPU ms of each."""
+def worker(tree: Path, database: Path, n_queries: int) -> None:
+    """Serve lines ``<method> <n>`` on stdin: run ``synthesize`` n times on each query, print the CPU ms of
+    each run."""
     sys.path.insert(0, str(tree))
     from motion.noise import kinect_capture, write_kinect_csv
     from motion.walker import generate_walker
@@ -39,15 +40,16 @@ def worker(tree: Path, database: Path) -> None:
     train = GaitDatabase.from_motions([m for _, m in walks], ids=[s for s, _ in walks])
     model = train_pair_model(train.descriptors, distance_fn(train), train.ids)
     work = Path(tempfile.mkdtemp(prefix="gaitweb-ab-"))
-    query, out = work / "query_kinect.csv", work / "out.bvh"
-    write_kinect_csv(kinect_capture(generate_walker(987_654, duration_s=6.0), seed=1), query)
+    queries, out = [work / f"query_kinect_{k}.csv" for k in range(n_queries)], work / "out.bvh"
+    for k, query in enumerate(queries):
+        write_kinect_csv(kinect_capture(generate_walker(987_654 + k, duration_s=6.0), seed=1), query)
     for method in METHODS:
-        synthesize(query, db, model, method=method, output=out, quality=False)
+        synthesize(queries[0], db, model, method=method, output=out, quality=False)
     print("ready", flush=True)
     for line in sys.stdin:
         method, n = line.split()
         cpu = []
-        for _ in range(int(n)):
+        for query in queries * int(n):
             start = time.process_time()
             synthesize(query, db, model, method=method, output=out, quality=False)
             cpu.append(1000 * (time.process_time() - start))
@@ -59,19 +61,21 @@ def main() -> None:
     parser.add_argument("baseline", type=Path)
     parser.add_argument("candidate", type=Path, nargs="?", default=Path(__file__).resolve().parents[1])
     parser.add_argument("--rounds", type=int, default=40)
-    parser.add_argument("--batch", type=int, default=3)
+    parser.add_argument("--batch", type=int, default=3, help="runs of each query per round")
+    parser.add_argument("--queries", type=int, default=1,
+                        help="query walkers (as bench/synthesis.py's), each run --batch times per round")
     parser.add_argument("--cache", type=Path, default=Path(tempfile.gettempdir()) / "gaitweb-bench")
     parser.add_argument("--worker", type=Path, help=argparse.SUPPRESS)
     args = parser.parse_args()
     database = args.cache / "gaits-25-of-200"
     if args.worker:
-        worker(args.worker, database)
+        worker(args.worker, database, args.queries)
         return
     if not database.is_dir():
         sys.exit(f"{database}: no bench database; run bench/synthesis.py --sizes 25 --distinct 200 first")
     trees = [args.baseline.resolve(), args.candidate.resolve()]
-    workers = [subprocess.Popen([sys.executable, __file__, str(trees[0]), "--cache", str(args.cache), "--worker",
-                                 str(tree)], stdin=subprocess.PIPE, stdout=subprocess.PIPE, text=True)
+    workers = [subprocess.Popen([sys.executable, __file__, str(trees[0]), "--cache", str(args.cache), "--queries",
+                                 str(args.queries), "--worker", str(tree)], stdin=subprocess.PIPE, stdout=subprocess.PIPE, text=True)
                for tree in trees]
     for w in workers:
         if w.stdout.readline().strip() != "ready":
@@ -91,7 +95,7 @@ def main() -> None:
     for w in workers:
         w.stdin.close()
         w.wait()
-    print(f"25 gaits, {args.rounds} rounds × {args.batch} runs, CPU ms; baseline {trees[0]}, candidate {trees[1]}")
+    print(f"25 gaits, {args.rounds} rounds × {args.batch} runs × {args.queries} queries, CPU ms; baseline {trees[0]}, candidate {trees[1]}")
     for (k, method), values in runs.items():
         q1, _, q3 = statistics.quantiles(values, n=4)
         print(f"  {('baseline', 'candidate')[k]:9s} {method:8s} median {statistics.median(values):6.1f}  "

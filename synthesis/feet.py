@@ -12,7 +12,6 @@ orientation, and the correction fades in and out over a few frames around each i
 
 from __future__ import annotations
 
-from collections.abc import Sequence
 from functools import lru_cache
 
 import numpy as np
@@ -179,27 +178,12 @@ def plant_feet(motion: Motion, height_tol: float = HEIGHT_TOL, speed_tol: float 
     first slowed into contact around lift-off (where a blend of unlike walks would otherwise slip). Only
     the legs move, so a pass hands the next its kinematics with the legs redone, not a whole forward
     kinematics pass."""
-    return plant_feet_at(motion, [height_tol], speed_tol, passes)[0]
-
-
-def plant_feet_at(motion: Motion, height_tols: Sequence[float], speed_tol: float = SPEED_TOL,
-                  passes: int = PLANT_PASSES) -> list[Motion]:
-    """:func:`plant_feet` at each of several contact height tolerances, the plantings run as one on their
-    frames end to end: each pass makes one IK call and one kinematics update for all, at about the cost of
-    one (every frame is solved on its own, so each planting is the one made alone, bit for bit)."""
-    n, F = len(height_tols), motion.n_frames
-
-    def tiled(a: np.ndarray | None) -> np.ndarray | None:
-        return None if a is None else np.concatenate([a] * n)
-
-    stacked = Motion(motion.skeleton, motion.fps, rotations=tiled(motion.rotations),
-                     root_positions=tiled(motion.root_positions), local_translations=tiled(motion.local_translations))
-    kinematics = tiled(motion.global_quaternions()), tiled(motion.world_positions())
+    kinematics = motion.global_quaternions(), motion.world_positions()
     for k in range(passes):
-        stacked = _plant_once(stacked, height_tols, speed_tol, kinematics)
+        motion = _plant_once(motion, height_tol, speed_tol, kinematics)
         if k + 1 < passes:
-            kinematics = _legs_moved(stacked, kinematics)
-    return [motion.copy(rotations=stacked.rotations[i * F:(i + 1) * F]) for i in range(n)]
+            kinematics = _legs_moved(motion, kinematics)
+    return motion
 
 
 @lru_cache(maxsize=64)
@@ -239,35 +223,30 @@ def _legs_moved(planted: Motion, kinematics: Kinematics) -> Kinematics:
     return glob, positions
 
 
-def _plant_once(motion: Motion, height_tols: Sequence[float], speed_tol: float, kinematics: Kinematics) -> Motion:
-    """One planting pass of plantings end to end (one per height tolerance, equally long), on their
-    kinematics; the legs are independent chains below the pelvis and the frames independent, so every leg
-    of every planting is solved in one IK call."""
+def _plant_once(motion: Motion, height_tol: float, speed_tol: float, kinematics: Kinematics) -> Motion:
+    """One planting pass on the motion's kinematics; the legs are independent chains below the pelvis and
+    the frames independent, so both legs are solved in one IK call."""
     sk = motion.skeleton
     index = foot_points(sk)
     sides = [side for side in SIDES if sk.has(f"{side}_hip", f"{side}_knee", f"{side}_ankle")]
     legs = [sk.require(f"{side}_hip", f"{side}_knee", f"{side}_ankle") for side in sides]
     column = {key: k for k, key in enumerate(index)}  # every foot point's contacts in one pass
-    F = motion.n_frames // len(height_tols)
+    positions = kinematics[1]
+    low, speed = low_and_speed(positions[:, list(index.values())], motion.fps, height_tol)
+    down = close_short_gaps(low & (speed < speed_tol))
+    lingering = low & (speed < 2 * speed_tol)
     targets = np.empty((motion.n_frames, len(legs), 3))
-    active: list[list[np.ndarray]] = [[] for _ in legs]
-    for i, height_tol in enumerate(height_tols):
-        part = slice(i * F, (i + 1) * F)
-        positions = kinematics[1][part]
-        low, speed = low_and_speed(positions[:, list(index.values())], motion.fps, height_tol)
-        down = close_short_gaps(low & (speed < speed_tol))
-        lingering = low & (speed < 2 * speed_tol)
-        for k, side in enumerate(sides):
-            toe = column.get((side, "toe"))
-            toe_down = np.zeros(F, dtype=bool) if toe is None else held_while_low(down[:, toe], lingering[:, toe])
-            targets[part, k], weights = _pin_targets(positions, motion.fps, index[(side, "ankle")],
-                                                     index.get((side, "toe")), down[:, column[(side, "ankle")]], toe_down)
-            active[k].append(i * F + np.flatnonzero(weights > 0))
-    frames_of = [np.concatenate(frames) for frames in active]
-    if not any(len(frames) for frames in frames_of):
+    active = []
+    for k, side in enumerate(sides):
+        toe = column.get((side, "toe"))
+        toe_down = np.zeros(motion.n_frames, dtype=bool) if toe is None else held_while_low(down[:, toe], lingering[:, toe])
+        targets[:, k], weights = _pin_targets(positions, motion.fps, index[(side, "ankle")], index.get((side, "toe")),
+                                              down[:, column[(side, "ankle")]], toe_down)
+        active.append(np.flatnonzero(weights > 0))
+    if not any(len(frames) for frames in active):
         return motion
     solved = two_bone_ik(motion, *np.transpose(legs), targets, kinematics=kinematics)
     rotations = motion.rotations.copy()
-    for leg, frames in zip(legs, frames_of, strict=True):
+    for leg, frames in zip(legs, active, strict=True):
         rotations[np.ix_(frames, leg)] = solved[np.ix_(frames, leg)]
     return motion.copy(rotations=rotations)

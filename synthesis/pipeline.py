@@ -50,7 +50,7 @@ from .blend import blend_arrays, inverse_distance_weights
 from .cycle import PhaseCycle
 from .database import GaitDatabase, descriptor_distances, descriptor_scale, nearest, pairwise_distances
 from .edit import Envelope, edit_cycle
-from .feet import HEIGHT_TOL, foot_skate, on_floor, plant_feet_at, stance_velocity_correction
+from .feet import HEIGHT_TOL, foot_skate, on_floor, plant_feet, stance_velocity_correction
 from .fidelity import query_fidelity
 from .figures import database_figures, motion_figures
 from .fit import (
@@ -389,7 +389,8 @@ def looped_motion(cycle: PhaseCycle, n_cycles: int, fps: float = OUTPUT_FPS) -> 
     root -= np.array([0.0, 0.0, root[0, 2]])
     unplanted = three.reposed(_looped_frames(per_cycle, per_cycle, 3), _tiled_root(root[:-1], stride, 3))
     planting = "planted"
-    for planted in plant_feet_at(unplanted, (HEIGHT_TOL, HEIGHT_TOL / 2)):  # the first that keeps the thighs
+    for height_tol in (HEIGHT_TOL, HEIGHT_TOL / 2):  # the first that keeps the thighs
+        planted = plant_feet(unplanted, height_tol)
         if thigh_change(unplanted, planted, middle) <= MAX_PLANTING_CHANGE:
             break
     else:  # leg IK would walk another gait (a low-swinging foot taken for a stance): keep the corrected root only

@@ -457,24 +457,23 @@ def test_a_trained_robust_curves_model_is_taken_by_synthesis(population, tmp_pat
 
 def test_planting_hands_the_next_pass_the_kinematics_of_its_result():
     """A planting pass's result gets its kinematics by redoing the legs only: bit for bit what a whole
-    forward kinematics pass gives; two passes plant as two passes on fresh motions do, and plantings at
-    several tolerances run end to end plant as each does alone."""
-    from synthesis.feet import _legs_moved, _plant_once, plant_feet, plant_feet_at
+    forward kinematics pass gives; two passes plant as two passes on fresh motions do."""
+    from synthesis.feet import _legs_moved, _plant_once, plant_feet
 
     walk = generate_walker(7, duration_s=2.0)
     walk = walk.copy(root_positions=walk.root_positions + np.array([0.0, 0.0, 0.3]) * walk.times[:, None])  # skating
 
     def fresh_pass(motion, height_tol):
-        return _plant_once(motion, [height_tol], 0.5, (motion.global_quaternions(), motion.world_positions()))
+        return _plant_once(motion, height_tol, 0.5, (motion.global_quaternions(), motion.world_positions()))
 
     planted = fresh_pass(walk, 0.03)
     assert not np.array_equal(planted.rotations, walk.rotations)
     glob, positions = _legs_moved(planted, (walk.global_quaternions(), walk.world_positions()))
     assert np.array_equal(glob, planted.global_quaternions())
     assert np.array_equal(positions, planted.world_positions())
-    both = plant_feet_at(walk, [0.03, 0.015], 0.5, passes=2)
-    for height_tol, at in zip((0.03, 0.015), both, strict=True):
+    plantings = []
+    for height_tol in (0.03, 0.015):
         twice = fresh_pass(fresh_pass(walk, height_tol), height_tol)
-        assert np.array_equal(at.rotations, twice.rotations)
-        assert np.array_equal(plant_feet(walk, height_tol, 0.5, passes=2).rotations, twice.rotations)
-    assert not np.array_equal(both[0].rotations, both[1].rotations)
+        plantings.append(plant_feet(walk, height_tol, 0.5, passes=2).rotations)
+        assert np.array_equal(plantings[-1], twice.rotations)
+    assert not np.array_equal(*plantings)
