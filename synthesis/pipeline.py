@@ -379,7 +379,9 @@ def looped_motion(cycle: PhaseCycle, n_cycles: int, fps: float = OUTPUT_FPS) -> 
     removed so the walk stays straight); then the residual is pinned by leg IK. Both are done on three copies of the cycle, so
     every contact interval is whole, and the middle copy is tiled, which keeps the seam closed."""
     per_cycle = cycle.frames_per_cycle(fps)
-    three = on_floor(cycle.to_motion(3, fps))
+    one = cycle.to_motion(1, fps)
+    one.world_positions()  # the three copies are tiled from one cycle and take its kinematics, computed once
+    three = on_floor(one.reposed(_looped_frames(0, per_cycle, 3), _tiled_root(one.root_positions[:-1], cycle.stride, 3)))
     middle = slice(per_cycle, 2 * per_cycle + 1)
     step = stance_velocity_correction(three)[middle] / fps
     shift = np.concatenate([np.zeros((1, 3)), np.cumsum((step[1:] + step[:-1]) / 2, axis=0)])
