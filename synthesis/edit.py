@@ -45,7 +45,7 @@ import numpy as np
 from analysis.descriptor import ANGLES, fit_sinusoids, sinusoid, wrap_angle
 from motion import Skeleton
 from motion.contacts import SPEED_TOL
-from motion.quaternions import quat_apply, quat_conjugate, quat_multiply
+from motion.quaternions import quat_conjugate, quat_multiply
 
 from .cycle import PhaseCycle
 from .targets import ALL_NAMES, GaitTargets
@@ -64,8 +64,7 @@ KNEE_FLEXION_MAX = 2.0     # rad
 MAX_ANKLE_TURN = 0.4       # rad: the most the ankle turns to keep a standing foot's pitch
 FOOT_FADE = 3              # phase samples over which the kept pitch fades into the swing
 MAX_KNEE_LAG_CHANGE = 0.3  # rad: how far a knee's phase may move against its own hip's
-_LATERAL = np.array([1.0, 0.0, 0.0])
-_FORWARD = np.array([0.0, 0.0, 1.0])
+LATERAL, FORWARD = 0, 2    # the world axes (X, Z) that segments are turned about
 
 
 @dataclass(frozen=True)
@@ -145,23 +144,37 @@ def _subtrees(skeleton: Skeleton, joints: tuple[int, ...]) -> tuple[np.ndarray, 
     return moved, np.repeat(np.arange(len(joints)), [len(m) for m in members])
 
 
-def rotate_about(cycle: PhaseCycle, turns: dict[int, np.ndarray], axis: np.ndarray = _LATERAL) -> PhaseCycle:
-    """The cycle with each joint's segment turned by its angles (scalar or (S+1,)) rad about a world axis
-    (by default the lateral one: positive swings the distal end back), through its local rotation; no
-    joint may be an ancestor of another. A turn about a world axis through a joint moves the joint's
-    subtree rigidly, so the new cycle's kinematics are the old ones turned (global quaternions premultiplied
-    by the turn, positions rotated about the joint's) instead of a new forward-kinematics pass."""
+def rotate_about(cycle: PhaseCycle, turns: dict[int, np.ndarray], axis: int = LATERAL) -> PhaseCycle:
+    """The cycle with each joint's segment turned by its angles (scalar or (S+1,)) rad about a world
+    coordinate axis (0, 1, 2: X, Y, Z; by default the lateral one: positive swings the distal end back),
+    through its local rotation; no joint may be an ancestor of another. A turn about a world axis through a
+    joint moves the joint's subtree rigidly, so the new cycle's kinematics are the old ones turned (global
+    quaternions premultiplied by the turn, positions rotated in the plane across the axis about the joint's)
+    instead of a new forward-kinematics pass; with the axis a coordinate one, both are a few products of
+    components."""
     skeleton = cycle.skeleton
     joints = np.fromiter(turns, dtype=np.int64, count=len(turns))
     glob, pos = cycle.kinematics
-    half = np.stack([np.broadcast_to(np.asarray(d, dtype=np.float64), (len(glob),)) for d in turns.values()],
-                    axis=1)[..., None] / 2
-    turn = np.concatenate([np.sin(half) * axis, np.cos(half)], axis=-1)           # (S+1, K, 4)
+    angle = np.empty((len(glob), len(turns)))                                     # (S+1, K)
+    for column, turn in enumerate(turns.values()):
+        angle[:, column] = turn
     moved, owner = _subtrees(skeleton, tuple(turns))
-    pivot = pos[:, joints[owner]]
+    angle = angle[:, owner]                                                        # (S+1, moved)
+    k, i, j = axis, (axis + 1) % 3, (axis + 2) % 3     # e_k × v has −v_j at i and v_i at j
+    c, s = np.cos(angle / 2), np.sin(angle / 2)
+    q = glob[:, moved]
+    turned = np.empty_like(q)                          # (s e_k, c) ⊗ (v, w)
+    turned[..., k] = c * q[..., k] + s * q[..., 3]
+    turned[..., i] = c * q[..., i] - s * q[..., j]
+    turned[..., j] = c * q[..., j] + s * q[..., i]
+    turned[..., 3] = c * q[..., 3] - s * q[..., k]
+    arm = pos[:, moved] - pos[:, joints[owner]]
+    cos, sin = np.cos(angle), np.sin(angle)
+    swung = pos[:, moved].copy()
+    swung[..., i] += cos * arm[..., i] - sin * arm[..., j] - arm[..., i]
+    swung[..., j] += sin * arm[..., i] + cos * arm[..., j] - arm[..., j]
     glob, pos = glob.copy(), pos.copy()
-    glob[:, moved] = quat_multiply(turn[:, owner], glob[:, moved])
-    pos[:, moved] = pivot + quat_apply(turn[:, owner], pos[:, moved] - pivot)
+    glob[:, moved], pos[:, moved] = turned, swung
     rotations = cycle.rotations.copy()   # local = parent⁻¹ ⊗ global, the parents unturned
     rotations[:, joints] = quat_multiply(quat_conjugate(glob[:, skeleton.parents[joints]]), glob[:, joints])
     return cycle.with_kinematics(rotations, cycle.root, glob, pos)
@@ -217,7 +230,7 @@ def match_step_width(cycle: PhaseCycle, width_m: float) -> PhaseCycle:
     width = max(width_m, MIN_STEP_WIDTH * legs)
     for _ in range(2):
         turn = float(np.clip((width - step_width(cycle)) / (2 * legs), -MAX_ABDUCTION, MAX_ABDUCTION))
-        cycle = rotate_about(cycle, {left_hip: outward * turn, right_hip: -outward * turn}, _FORWARD)
+        cycle = rotate_about(cycle, {left_hip: outward * turn, right_hip: -outward * turn}, FORWARD)
     return cycle
 
 

@@ -12,6 +12,7 @@ from motion.motion import forward_kinematics
 from motion.walker import WalkerParams, generate_walker, with_changes
 from synthesis.database import GaitDatabase
 from synthesis.edit import (
+    FORWARD,
     HIP_EXTENSION_MAX,
     HIP_FLEXION_MAX,
     MAX_KNEE_LAG_CHANGE,
@@ -75,7 +76,7 @@ def test_a_turn_updates_the_kinematics_as_forward_kinematics_would(setting):
     left_hip, right_shoulder, spine = sk.require("left_hip", "right_shoulder", "spine")
     swing = np.linspace(0.0, 0.4, cycle.n_samples + 1)
     turned = rotate_about(cycle, {left_hip: swing, right_shoulder: -0.3})
-    turned = rotate_about(turned, {spine: 0.1}, np.array([0.0, 0.0, 1.0]))
+    turned = rotate_about(turned, {spine: 0.1}, FORWARD)
     glob, pos = forward_kinematics(sk, turned.rotations, turned.root)
     assert np.allclose(turned.kinematics[1], pos, atol=1e-12)
     assert np.allclose(np.abs(np.einsum("sjk,sjk->sj", turned.kinematics[0], glob)), 1.0, atol=1e-12)
