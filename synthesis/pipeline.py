@@ -538,23 +538,29 @@ def synthesize(query: Motion | str | os.PathLike, database: GaitDatabase, model:
     }
     if targets is not None:
         report["fit"] = fit_info
-        report["matched"] = matched_report(targets, edit_info, motion, target)
+        report["matched"] = matched_report(targets, edit_info, motion, target, measured=quality)
     if quality:
         report["quality"] = quality_report(motion, q, database)
     return motion, report
 
 
-def matched_report(targets: GaitTargets, edit: dict, motion: Motion, skeleton: Skeleton) -> dict:
+def matched_report(targets: GaitTargets, edit: dict, motion: Motion, skeleton: Skeleton, *,
+                   measured: bool = True) -> dict:
     """What the output was made to match and how near it came: per figure the query's robust value, the
-    blend's, the written output's (measured on the planted, looped motion), whether it was matched (or
-    why not: ``unreliable``, ``clipped``) and the confidence (0..1) with which the blend was moved to it.
-    The output's cycles are tiled copies, so one is measured: every figure reported here is the same on
-    each (only the root speed, not reported, differs at the clip's ends, where its gradient is one-sided)."""
+    blend's, the written output's (measured on the planted, looped motion when ``measured``, as the quality
+    figures are; else None), whether it was matched (or why not: ``unreliable``, ``clipped``) and the
+    confidence (0..1) with which the blend was moved to it. The output's cycles are tiled copies, so one is
+    measured: every figure reported here is the same on each (only the root speed, not reported, differs at
+    the clip's ends, where its gradient is one-sided)."""
     legs = skeleton.leg_length()
-    written = output_figures(motion[:motion.meta["cycle_frames"] + 1])
+    written = output_figures(motion[:motion.meta["cycle_frames"] + 1]) if measured else None
+
+    def output(name: str) -> float | None:
+        return None if written is None else float(written[ALL_NAMES.index(name)])
+
     out = {"cycles_used": targets.n_cycles, "unreliable": dict(targets.unreliable), "clipped": edit["clipped"]}
     for angle in (*ANGLES, "left_knee", "right_knee"):
-        out[angle] = {part: {"query": targets.value(f"{angle}_{part}"), "output": float(written[ALL_NAMES.index(f"{angle}_{part}")]),
+        out[angle] = {part: {"query": targets.value(f"{angle}_{part}"), "output": output(f"{angle}_{part}"),
                              "matched": targets.reliable(f"{angle}_{part}"),
                              "confidence": float(targets.confidence[ALL_NAMES.index(f"{angle}_{part}")])}
                       for part in ("amplitude", "phase", "offset")}
@@ -562,7 +568,7 @@ def matched_report(targets: GaitTargets, edit: dict, motion: Motion, skeleton: S
             for k, part in enumerate(("amplitude", "phase", "offset")):
                 out[angle][part]["blend"] = edit[angle]["before"][k]
     for name in ("step_width_per_leg", "trunk_lean"):
-        out[name] = {"query": targets.value(name), "output": float(written[ALL_NAMES.index(name)]),
+        out[name] = {"query": targets.value(name), "output": output(name),
                      "matched": targets.reliable(name)}
     out["cycle_duration_s"] = {"query": targets.duration_s, "blend": edit["duration_s"]["before"],
                                "output": float(motion.meta["cycle_duration_s"]), "matched": targets.reliable("duration")}

@@ -312,7 +312,7 @@ class Gated:
 
 def test_gaitweb_weights_are_a_distribution_and_the_report_says_what_was_matched(population):
     database, model, held_out = population
-    motion, report = synthesize(held_out[1], database, model, quality=False)
+    motion, report = synthesize(held_out[1], database, model)
     assert report["method"] == "gaitweb" and report["mode"] == "fit"
     weights = np.array([b["weight"] for b in report["blend"]])
     assert weights.min() > 0 and weights.sum() == pytest.approx(1.0)
@@ -324,6 +324,9 @@ def test_gaitweb_weights_are_a_distribution_and_the_report_says_what_was_matched
             if figure["matched"]:
                 assert figure["output"] == pytest.approx(figure["query"], abs=0.05), (angle, part)
     assert matched["cycle_duration_s"]["output"] == pytest.approx(matched["cycle_duration_s"]["query"], rel=0.02)
+    unmeasured = synthesize(held_out[1], database, model, quality=False)[1]["matched"]  # measured with the quality
+    assert unmeasured["left_hip"]["amplitude"]["output"] is None
+    assert unmeasured["left_hip"]["amplitude"]["query"] == matched["left_hip"]["amplitude"]["query"]
 
 
 def test_a_model_that_may_not_filter_is_not_used_and_the_report_says_why(population):
