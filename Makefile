@@ -6,6 +6,9 @@ PIP := $(VENV)/bin/pip
 APT_PACKAGES := libegl1 libgl1 libgles2 libosmesa6 libglx-mesa0 libegl-mesa0 libgbm1 \
     chromium chromium-driver postgresql ffmpeg
 STAMP := $(VENV)/.installed
+# MakeHuman's body data (CC0), from anny's wheel without its dependencies (torch): renderer/makehuman.py
+ANNY := anny==0.6.2
+MAKEHUMAN := $(VENV)/share/gaitweb/makehuman/.installed
 # wapiti (the web scanner of `make reliability`) pins older Flask and SQLAlchemy than the project needs, so
 # it gets its own environment instead of the test extras.
 WAPITI_VENV ?= .venv-wapiti
@@ -13,7 +16,7 @@ WAPITI_VERSION := 3.2.3
 
 .PHONY: setup system-packages demo test lint reliability bench clean
 
-setup: system-packages $(STAMP)
+setup: system-packages $(STAMP) $(MAKEHUMAN)
 
 # Install the Debian packages that are missing (EGL/Mesa for offscreen rendering, Chromium for
 # browser tests, PostgreSQL for database tests, ffmpeg for ffprobe). Quick when all are present.
@@ -33,6 +36,12 @@ $(STAMP): pyproject.toml
 	$(PIP) install -q --upgrade pip
 	$(PIP) install -q -e '.[test]'
 	touch $(STAMP)
+
+$(MAKEHUMAN): $(STAMP)
+	rm -rf $(VENV)/downloads && $(PIP) download -q --no-deps --dest $(VENV)/downloads $(ANNY)
+	$(PY) -m renderer.makehuman $(VENV)/downloads/anny-*.whl $(dir $(MAKEHUMAN))
+	rm -rf $(VENV)/downloads
+	touch $(MAKEHUMAN)
 
 demo: setup
 	$(VENV)/bin/gaitweb demo

@@ -1,6 +1,7 @@
 """Benchmarks of the renderer wing (run: .venv/bin/python bench/render.py [--quick] [--skip-study]).
 
-1. Single view 640×360, default avatar and the skinned CesiumMan .glb: frames per second of rendering
+1. Single view 640×360, default avatar, the skinned CesiumMan .glb and a MakeHuman body .glb (made first:
+   its making and reading time and file size are printed): frames per second of rendering
    alone and of a whole clip (retarget, render, H.264 encode), frames per CPU-second of this process
    and its ffmpeg child (\"per core\"), against a baseline in the same process: pyrender's stock per-pixel
    PBR shader on its own OffscreenRenderer.
@@ -26,11 +27,12 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from motion.walker import generate_walker  # noqa: E402
-from renderer.avatar import default_avatar  # noqa: E402
+from renderer.avatar import AvatarAttributes, default_avatar  # noqa: E402
 from renderer.clips import prepare_motion, render_clip, render_pair  # noqa: E402
 from renderer.gl import offscreen_renderer, pyrender_module  # noqa: E402
 from renderer.gltf import load_glb  # noqa: E402
 from renderer.jobs import load_manifest, render_study_stimuli  # noqa: E402
+from renderer.makehuman import write_makehuman_glb  # noqa: E402
 from renderer.scene import Actor, RenderSettings, render_frames  # noqa: E402
 from renderer.video import write_video  # noqa: E402
 
@@ -87,6 +89,21 @@ def single_view(avatar, motion, name: str, tmp: Path) -> None:
         lambda: sum(1 for _ in render_frames([Actor(avatar, posed)], SINGLE))), baseline=base)
     report("whole clip: retarget + render + encode", *measure(
         lambda: render_clip(motion, avatar, tmp / f"{name}.mp4", SINGLE).n_frames), baseline=base)
+
+
+def makehuman(tmp: Path):
+    """A MakeHuman body written as .glb and read back, with what that costs (the first body of a process
+    reads MakeHuman's targets; later ones reuse them)."""
+    times = []
+    for height in (1.65, 1.80):
+        start = time.perf_counter()
+        write_makehuman_glb(AvatarAttributes(gender="female", height=height), tmp / f"mh-{height}.glb")
+        times.append(time.perf_counter() - start)
+    start = time.perf_counter()
+    avatar = load_glb(tmp / "mh-1.65.glb")
+    print(f"MakeHuman body: made and written in {times[0]:.2f} s (the next one {times[1]:.2f} s), "
+          f"{(tmp / 'mh-1.65.glb').stat().st_size / 1e6:.1f} MB .glb, read in {time.perf_counter() - start:.2f} s")
+    return avatar
 
 
 def pair(avatar, left, right, name: str, tmp: Path) -> None:
@@ -150,6 +167,8 @@ def main() -> None:
         if not args.study_only:
             single_view(default, left, "default avatar", tmp)
             single_view(cesium, left, "skinned CesiumMan.glb (3273 vertices)", tmp)
+            body = makehuman(tmp)
+            single_view(body, left, f"MakeHuman body .glb ({len(body.vertices)} vertices)", tmp)
             pair(default, left, right, "default", tmp)
             pair(cesium, left, right, "glb", tmp)
         if not args.skip_study:

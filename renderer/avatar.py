@@ -29,6 +29,7 @@ class AvatarError(GaitwebError):
 
 _HEX = re.compile(r"^#?([0-9a-fA-F]{6})$")
 HAIR_STYLES = ("short", "long", "none")
+BODIES = ("capsule", "makehuman")  # the parametric capsule figure below; a MakeHuman body (renderer.makehuman)
 
 
 def parse_colour(value: str, field_name: str) -> tuple[float, float, float]:
@@ -53,6 +54,8 @@ class AvatarAttributes:
     bottom: str = "#2e3440"
     shoes: str = "#1e1e1e"
     hair_style: str = ""  # empty: long for female presentation, short otherwise
+    body: str = "capsule"     # which figure: one of BODIES
+    age: float | None = None  # years; shapes a MakeHuman body (30 when not given), not the capsule
 
     def __post_init__(self) -> None:
         if not (1.0 <= self.height <= 2.3):
@@ -66,23 +69,29 @@ class AvatarAttributes:
                               f"{', '.join(HAIR_STYLES)}")
         for name in ("skin", "hair", "top", "bottom", "shoes"):
             parse_colour(getattr(self, name), name)
+        if self.body not in BODIES:
+            raise AvatarError(f"avatar attribute body={self.body!r} must be one of {', '.join(BODIES)}")
+        if self.age is not None and not (1.0 <= self.age <= 120.0):
+            raise AvatarError(f"avatar attribute age={self.age:g} must be between 1 and 120 years")
 
     @classmethod
     def from_mapping(cls, values: dict) -> AvatarAttributes:
-        """Attributes from a dict of strings or numbers (a spec string, a form, a manifest)."""
+        """Attributes from a dict of strings or numbers (a spec string, a form, a manifest); None is unset."""
         known = {f.name: f for f in fields(cls)}
         kwargs = {}
         for key, raw in values.items():
             key = key.strip().replace("-", "_")
             if key not in known:
                 raise AvatarError(f"unknown avatar attribute {key!r} (known: {', '.join(known)})")
-            if known[key].type == "float":
+            if raw is None:
+                continue
+            if known[key].type in ("float", "float | None"):
                 try:
                     kwargs[key] = float(raw)
                 except (TypeError, ValueError):
                     raise AvatarError(f"avatar attribute {key}={raw!r} is not a number") from None
             else:
-                kwargs[key] = str(raw).strip().lower() if key in ("gender", "hair_style") else str(raw).strip()
+                kwargs[key] = str(raw).strip().lower() if key in ("gender", "hair_style", "body") else str(raw).strip()
         return cls(**kwargs)
 
     @property
@@ -286,5 +295,5 @@ def default_avatar(attributes: AvatarAttributes | dict | None = None) -> RigidAv
                                             (len(hair.vertices), 1))
         add("head", hair)
     rigid = [RigidPart(skeleton.index(joint), trimesh.util.concatenate(meshes)) for joint, meshes in parts.items()]
-    identity = ",".join(f"{k}={v}" for k, v in sorted(asdict(a).items()))
+    identity = ",".join(f"{k}={v}" for k, v in sorted(asdict(a).items()) if k not in ("body", "age"))  # no pixel of it
     return RigidAvatar(f"default:{identity}", skeleton, rigid, identity)

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 from pathlib import Path
 
 import click
@@ -90,6 +91,37 @@ def study_command(manifest_path, workers, scheduler, shard_spec, index_path) -> 
     rendered = sum(s.rendered for s in stimuli)
     click.echo(f"{manifest.name}: {len(stimuli)} pair videos ({rendered} rendered now) in {manifest.cache_dir}; "
                f"index {index}")
+
+
+@render_group.command("body")
+@click.argument("settings", nargs=-1, metavar="[KEY=VALUE]...")
+@click.option("--attributes", "attributes_path", type=click.Path(exists=True, dir_okay=False), default=None,
+              help="avatar attributes .json (as `gaitweb capture --avatar` writes it); KEY=VALUE items override")
+@click.option("-o", "--output", type=click.Path(dir_okay=False), required=True, help="rigged .glb to write")
+def body_command(settings, attributes_path, output) -> None:
+    """Write a participant's MakeHuman body (height, build, gender, age and colours: KEY=VALUE, e.g.
+    height=1.68 gender=female age=45 top=#aa3322) as a rigged .glb that --avatar takes. Needs the MakeHuman
+    data of anny's wheel (`make body`)."""
+    from .avatar import AvatarAttributes, AvatarError
+    from .makehuman import DEFAULT_AGE_YEARS, write_makehuman_glb
+    from .specs import spec_values
+
+    values = {}
+    if attributes_path:
+        try:
+            document = json.loads(Path(attributes_path).read_text())
+        except (OSError, UnicodeDecodeError, json.JSONDecodeError) as err:
+            raise AvatarError(f"{attributes_path}: not a readable JSON file ({err})") from None
+        found = document.get("attributes", document) if isinstance(document, dict) else None
+        if not isinstance(found, dict):
+            raise AvatarError(f"{attributes_path}: expected a JSON object of avatar attributes")
+        values.update(found)
+    values.update(spec_values(" ".join(settings), ",".join(settings)))
+    attributes = AvatarAttributes.from_mapping({**values, "body": "makehuman"})
+    body = write_makehuman_glb(attributes, output)
+    age = DEFAULT_AGE_YEARS if attributes.age is None else attributes.age
+    click.echo(f"{output}: MakeHuman body {attributes.height:.2f} m, {attributes.gender}, age {age:g}, "
+               f"{len(body.vertices)} vertices, {len(body.rig.names)} joints")
 
 
 @render_group.command("check")
