@@ -27,7 +27,7 @@ from .plan import CONDITIONS, Design, Person, plan_study
 from .security import account_name, new_token, token_hash
 
 GENDERS = ("female", "male", "non-binary")
-AVATAR_COLUMNS = ("height", "build", "skin", "hair", "top", "bottom", "shoes", "hair_style")
+AVATAR_COLUMNS = ("height", "build", "skin", "hair", "top", "bottom", "shoes", "hair_style", "body")
 PARTICIPANT_COLUMNS = ("code", "gender", "age", "platform_id", "glb", *(f"avatar_{c}" for c in AVATAR_COLUMNS))
 COLUMN_ALIASES = {"avatar": "glb", "shirt": "avatar_top", "trousers": "avatar_bottom",
                   **{c: f"avatar_{c}" for c in AVATAR_COLUMNS}}
@@ -202,6 +202,8 @@ def _participant(study: Study, row: dict, base: Path | None) -> Participant:
     else:
         attributes = {c: row[f"avatar_{c}"] for c in AVATAR_COLUMNS if row.get(f"avatar_{c}")}
         attributes["gender"] = gender if gender in ("female", "male") else "neutral"
+        if attributes.get("body", "").strip().lower() == "makehuman" and row.get("age"):
+            attributes["age"] = row["age"]    # a MakeHuman body is shaped by the participant's age
         avatar = pipeline.check_avatar(attributes)
     return Participant(study_id=study.id, code=row["code"], gender=gender,
                        age=int(row["age"]) if row.get("age") else None,
@@ -260,6 +262,7 @@ def _attach_video(db: Session, participant: Participant, video: Path, scratch: P
     report.update(captured_from=video.name, capture=result.capture, warnings=result.warnings)
     if own_avatar:
         estimated = dict(vars(result.avatar.attributes))
+        estimated.update({k: avatar[k] for k in ("body", "age") if k in avatar})   # the figure the study chose
         estimated["gender"] = avatar.get("gender") or participant.gender or "neutral"
         if estimated["gender"] not in ("female", "male"):
             estimated["gender"] = "neutral"

@@ -82,13 +82,14 @@ GENERIC_PALETTES = (
 
 def generic_avatar_for(own: Mapping[str, object]) -> dict:
     """The attributes of the generic avatar shown beside a participant whose avatar is ``own``: a neutral
-    body of default height whose shirt colour is the generic palette farthest from the participant's."""
+    body of default height, the same kind of figure as the participant's (``body``), whose shirt colour is
+    the generic palette farthest from the participant's."""
     from renderer.avatar import AvatarAttributes, parse_colour
 
     shirt = np.asarray(parse_colour(str(own.get("top") or AvatarAttributes.top), "top"))
     palette = max(GENERIC_PALETTES, key=lambda p: float(np.linalg.norm(
         np.asarray(parse_colour(p["top"], "top")) - shirt)))
-    return {"gender": "neutral", **palette}
+    return {"gender": "neutral", **palette, **({"body": own["body"]} if own.get("body") else {})}
 
 
 @dataclass(frozen=True)
@@ -154,14 +155,14 @@ class _TrialSources:
         return generic_avatar_for(self.context.avatars.get(owner, {}) if owner else {})
 
     def avatar(self, code: str, owner: str | None = None) -> Avatar:
-        from renderer import avatar as avatars
         from renderer.gltf import load_glb
+        from renderer.specs import attributes_avatar
 
         attributes = self.attributes(code, owner)
         which = repr(sorted(attributes.items()))
         if which not in self._avatars:
             self._avatars[which] = (load_glb(attributes["glb"]) if "glb" in attributes
-                                    else avatars.default_avatar(attributes))
+                                    else attributes_avatar(attributes))
         return self._avatars[which]
 
     def clip_job(self, side: Mapping, owner: str | None = None) -> ClipJob:

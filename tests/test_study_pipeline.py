@@ -37,6 +37,21 @@ def test_a_trial_is_rendered_from_real_walks_on_two_avatars(tmp_path, shared_dat
     assert 2.4 < float(probe["duration"]) < 6.0  # the study's three gait cycles of a real walk
 
 
+def test_a_makehuman_participant_and_their_generic_avatar_are_both_makehuman_bodies(tmp_path, monkeypatch):
+    from renderer import specs
+    from renderer.gltf import SkinnedAvatar
+
+    monkeypatch.setattr(specs, "BODY_CACHE", tmp_path)
+    own = pipeline.check_avatar({"gender": "female", "height": 1.62, "body": "makehuman", "age": 41})
+    plan = pipeline._TrialSources(pipeline.RenderContext(walks={}, avatars={"A": own, "B": {"height": 1.7}},
+                                                         cycles_per_clip=2))
+    mine, generic, capsule = plan.avatar("A"), plan.avatar("generic", owner="A"), plan.avatar("B")
+    assert isinstance(mine, SkinnedAvatar) and mine.height == pytest.approx(1.62, abs=1e-5)
+    assert isinstance(generic, SkinnedAvatar) and generic.height == pytest.approx(AvatarAttributes.height, abs=1e-5)
+    assert not isinstance(capsule, SkinnedAvatar) and not isinstance(plan.avatar("generic", owner="B"), SkinnedAvatar)
+    assert len(list(tmp_path.glob("*.glb"))) == 2 and plan.avatar("A") is mine   # each body made once
+
+
 def test_the_generic_avatar_never_wears_the_participants_shirt():
     demo_tops = ("#4a6fa5", "#a54a4a", "#4aa56f", "#a5944a", "#7a4aa5")
     for own in ({}, *({"top": top} for top in demo_tops), {"top": "#e8a33d"}, {"top": "#3f9e5a"}):

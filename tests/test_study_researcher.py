@@ -94,11 +94,14 @@ def test_import_with_avatar_attributes_and_a_glb(app, client, tmp_path, shared_d
     study_id = new_study(client)
     good = tmp_path / "people.csv"
     glb = shared_data / "avatars" / "CesiumMan.glb"
-    good.write_text(f"code,gender,age,platform_id,glb,avatar_height\nP1,female,34,PRO-1,,1.62\nP2,male,30,,{glb},\n")
+    good.write_text(f"code,gender,age,platform_id,glb,avatar_height,avatar_body\nP1,female,34,PRO-1,,1.62,\n"
+                    f"P2,male,30,,{glb},,\nP3,male,58,,,1.80,MakeHuman\n")
     assert upload(client, study_id, f"/researcher/studies/{study_id}/participants", {"csv": good}).status_code == 302
     people = participants(app)
     assert people["P1"].avatar == {"height": 1.62, "build": 0.5, "gender": "female", "skin": "#d8a98a",
-                                   "hair": "#3b2a20", "top": "#4a6fa5", "bottom": "#2e3440", "shoes": "#1e1e1e"}
+                                   "hair": "#3b2a20", "top": "#4a6fa5", "bottom": "#2e3440", "shoes": "#1e1e1e",
+                                   "body": "capsule"}
+    assert people["P3"].avatar["body"] == "makehuman" and people["P3"].avatar["age"] == 58.0  # shapes the body
     assert people["P1"].platform_id == "PRO-1" and people["P2"].avatar == {"glb": str(glb.resolve())}
 
 

@@ -21,7 +21,8 @@ def _study(app) -> None:
     with app.app_context():
         s = db.session()
         study = operations.create_study(s, {"name": "video uploads", "seed": 1})
-        operations.import_participants(s, study, "code,gender,avatar_height,avatar_top\nP1,female,1.68,#4a6fa5\n",
+        operations.import_participants(s, study, "code,gender,age,avatar_height,avatar_top,avatar_body\n"
+                                       "P1,female,37,1.68,#4a6fa5,makehuman\n",
                                        "p.csv")
 
 
@@ -68,6 +69,7 @@ def test_video_upload_gives_walk_and_avatar_and_withdrawal_deletes_the_video(tmp
         assert walk.n_frames > 100 and Path(person.walk_path).suffix == ".json"
         assert person.avatar["gender"] == "female" and person.avatar["height"] == pytest.approx(1.68)
         assert person.avatar["top"] != "#4a6fa5"            # the shirt now comes from the video (red)
+        assert person.avatar["body"] == "makehuman" and person.avatar["age"] == 37   # the study's choice stays
         kept, preview = Path(report["video"]), Path(report["avatar_preview"])
         assert kept.read_bytes() == video.read_bytes() and preview.stat().st_size > 1000
         walk_path = Path(person.walk_path)
