@@ -202,16 +202,16 @@ def write_avatar(estimate: AvatarEstimate, path: str | os.PathLike) -> None:
 
 def write_preview(estimate: AvatarEstimate, motion, video: str | os.PathLike, path: str | os.PathLike,
                   height_px: int = 360) -> None:
-    """A PNG of the estimated avatar walking the captured ``motion`` beside the video frame it mirrors
-    (the middle of the walk), for the researcher to compare and correct."""
+    """A PNG of the estimated avatar (the figure its ``body`` names) walking the captured ``motion`` beside
+    the video frame it mirrors (the middle of the walk), for the researcher to compare and correct."""
     from PIL import Image
 
-    from .avatar import default_avatar
     from .clips import prepare_motion
     from .scene import Actor, RenderSettings, render_frames
+    from .specs import attributes_avatar
 
     settings = RenderSettings(width=2 * (height_px * 2 // 3), height=height_px, fps=motion.fps, view="side")
-    avatar = default_avatar(estimate.attributes)
+    avatar = attributes_avatar(estimate.attributes)
     posed = prepare_motion(motion, avatar, settings)
     middle = posed.n_frames // 2
     rendered = next(iter(render_frames([Actor(avatar, posed[middle:middle + 2])], settings)))

@@ -8,7 +8,7 @@ results atomically: nothing is written unless the whole capture succeeded.
 from __future__ import annotations
 
 import os
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 import numpy as np
@@ -75,10 +75,11 @@ def _cycle_durations(motions: list[Motion]) -> list[float]:
 
 def capture_video(video: str | os.PathLike, output: str | os.PathLike | None = None, *, height: float | None = None,
                   view: str = "auto", progress: bool = False, avatar: str | os.PathLike | None = None,
-                  preview: str | os.PathLike | None = "auto") -> CaptureResult:
+                  preview: str | os.PathLike | None = "auto", body: str = "capsule",
+                  age: float | None = None) -> CaptureResult:
     """Capture the walk in ``video``; write it to ``output`` (walk .json) when given, and with ``avatar`` the
     avatar estimated from the same video (attributes .json, preview PNG beside it unless ``preview`` is
-    None)."""
+    None), as the figure ``body`` (``age`` shapes a MakeHuman body), which the preview shows."""
     path = Path(video)
     for target in (output, avatar):
         if target is not None and Path(target).suffix.lower() != ".json":
@@ -94,6 +95,7 @@ def capture_video(video: str | os.PathLike, output: str | os.PathLike | None = N
         from .avatar_from_video import estimate_avatar, write_avatar, write_preview
 
         estimate = estimate_avatar(track, path, height=height)
+        estimate = replace(estimate, attributes=replace(estimate.attributes, body=body, age=age))
         result.avatar_path = Path(avatar)
         result.preview_path = Path(avatar).with_suffix(".png") if preview == "auto" else (
             Path(preview) if preview else None)

@@ -144,13 +144,15 @@ def check_command() -> None:
               help="how the camera sees the walk")
 @click.option("--avatar", type=click.Path(dir_okay=False), default=None,
               help="also estimate the person's avatar (attributes .json; a preview .png beside it)")
+@click.option("--body", type=click.Choice(["capsule", "makehuman"]), default="capsule", show_default=True,
+              help="the avatar's figure (written in its attributes and shown in the preview)")
 @click.option("--quiet", is_flag=True, help="no progress bar")
-def capture_command(video, output, height, view, avatar, quiet) -> None:
+def capture_command(video, output, height, view, avatar, body, quiet) -> None:
     """Capture the gait of the person walking in VIDEO (.mp4, .mov, .webm, .avi) to a walk .json that every
     gaitweb command reads; prints what was found and what to fix when filming again."""
     from .capture import capture_video
 
-    result = capture_video(video, output, height=height, view=view, progress=not quiet, avatar=avatar)
+    result = capture_video(video, output, height=height, view=view, progress=not quiet, avatar=avatar, body=body)
     for line in result.report_lines():
         click.echo(line)
 

@@ -257,12 +257,12 @@ def _attach_video(db: Session, participant: Participant, video: Path, scratch: P
     own_avatar = "glb" not in avatar
     height = float(avatar["height"]) if own_avatar and avatar.get("height") else None
     walk = scratch / "walk.json"
-    result = capture_video(video, walk, height=height, avatar=scratch / "avatar.json" if own_avatar else None)
+    result = capture_video(video, walk, height=height, avatar=scratch / "avatar.json" if own_avatar else None,
+                           body=avatar.get("body", "capsule"), age=avatar.get("age"))
     report = pipeline.inspect_walk(walk)
     report.update(captured_from=video.name, capture=result.capture, warnings=result.warnings)
     if own_avatar:
-        estimated = dict(vars(result.avatar.attributes))
-        estimated.update({k: avatar[k] for k in ("body", "age") if k in avatar})   # the figure the study chose
+        estimated = dict(vars(result.avatar.attributes))   # with the figure (body, age) the study chose
         estimated["gender"] = avatar.get("gender") or participant.gender or "neutral"
         if estimated["gender"] not in ("female", "male"):
             estimated["gender"] = "neutral"
