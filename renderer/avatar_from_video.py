@@ -214,7 +214,8 @@ def write_preview(estimate: AvatarEstimate, motion, video: str | os.PathLike, pa
     avatar = attributes_avatar(estimate.attributes)
     posed = prepare_motion(motion, avatar, settings)
     middle = posed.n_frames // 2
-    rendered = next(iter(render_frames([Actor(avatar, posed[middle:middle + 2])], settings)))
+    rendered = list(render_frames([Actor(avatar, posed[middle:middle + 2])], settings))[0]  # run to its end: a
+    # suspended renderer frees its GL texture (a MakeHuman body's) only at interpreter exit, too late
     info = probe_video(video)
     times = info.times if info.times is not None else np.arange(10**6) / info.nominal_fps
     target = float(motion.meta.get("start_s", 0.0)) + middle / posed.fps
