@@ -3,7 +3,8 @@
 Steps (each reuses what an earlier run left in the demo folder):
 
 1. walks — one procedural walker per participant (``--motions DIR`` uses real recordings instead);
-2. study — participants with default avatars, walks checked and attached (one participant's walk and avatar
+2. study — participants with avatars (MakeHuman bodies where MakeHuman's data is installed, as ``make setup``
+   does, else the capsule figure; ``--body`` chooses), walks checked and attached (one participant's walk and avatar
    captured from a rendered video of their walk, as a phone recording would be), trials planned;
 3. stimuli — every pair video rendered through the renderer's cache, with a progress bar;
 4. access — an admin account (the password is printed once, at creation) and participant links;
@@ -108,18 +109,35 @@ def recorded_walks(folder: Path) -> dict[str, Path]:
     return {f"R{i + 1:03d}": path for i, path in enumerate(files)}
 
 
-def _participants_csv(codes: list[str], genders: list[str], heights: list[float]) -> str:
+def demo_body(requested: str | None) -> str:
+    """The demo avatars' figure: ``requested``, else a MakeHuman body where its data is installed (said so)."""
+    from renderer.avatar import AvatarError
+    from renderer.makehuman import makehuman_data
+
+    if requested is None:
+        try:
+            makehuman_data()
+            requested = "makehuman"
+        except AvatarError as err:
+            click.echo(f"avatars: capsule figures ({err})")
+            return "capsule"
+    click.echo(f"avatars: {'MakeHuman bodies' if requested == 'makehuman' else 'capsule figures'}")
+    return requested
+
+
+def _participants_csv(codes: list[str], genders: list[str], heights: list[float], body: str) -> str:
     rng = np.random.default_rng(7)
     skins = ("#f1c27d", "#e0ac69", "#c68642", "#8d5524", "#ffdbac")
     tops = ("#4a6fa5", "#a54a4a", "#4aa56f", "#a5944a", "#7a4aa5")
-    lines = ["code,gender,age,avatar_height,avatar_build,avatar_skin,avatar_top"]
+    lines = ["code,gender,age,avatar_height,avatar_build,avatar_skin,avatar_top,avatar_body"]
     for i, (code, gender, height) in enumerate(zip(codes, genders, heights, strict=True)):
         lines.append(f"{code},{gender},{int(rng.integers(19, 60))},{height:.2f},{rng.uniform(0.3, 0.7):.2f},"
-                     f"{skins[i % len(skins)]},{tops[i % len(tops)]}")
+                     f"{skins[i % len(skins)]},{tops[i % len(tops)]},{body}")
     return "\n".join(lines) + "\n"
 
 
-def prepare_study(app, walks: dict[str, Path], genders: dict[str, str], heights: dict[str, float]) -> int:
+def prepare_study(app, walks: dict[str, Path], genders: dict[str, str], heights: dict[str, float],
+                  body: str = "capsule") -> int:
     """Create (or find) the demo study with its participants and walks, and plan it; returns its id."""
     with app.app_context():
         s = db.session()
@@ -130,7 +148,7 @@ def prepare_study(app, walks: dict[str, Path], genders: dict[str, str], heights:
         if not study.participants:
             codes = list(walks)
             operations.import_participants(s, study, _participants_csv(
-                codes, [genders[c] for c in codes], [heights[c] for c in codes]), "demo participants")
+                codes, [genders[c] for c in codes], [heights[c] for c in codes], body), "demo participants")
             s.refresh(study)
         for person in study.participants:
             if person.walk_path is None and study.planned_at is None:
@@ -238,15 +256,16 @@ def _post_answer(client, token: str, trial_id: int, question: str, value: int, e
     return 1
 
 
-def run_pipeline(app, study_id: int, folder: Path, walks: dict[str, Path], seed: int) -> dict[str, Path]:
+def run_pipeline(app, study_id: int, folder: Path, walks: dict[str, Path], seed: int,
+                 body: str = "capsule") -> dict[str, Path]:
     """Export → analysis report → model → personalized gait from a noisy capture → its video."""
     from analysis.gaitweb import GaitWeb
     from analysis.models import load_model, untrainable_reason
     from analysis.report import build_report, write_report
     from motion.noise import kinect_capture, write_kinect_json
     from motion.walker import WalkerParams, generate_walker
-    from renderer.avatar import default_avatar
     from renderer.clips import render_clip, render_pair
+    from renderer.specs import attributes_avatar
     from synthesis.database import GaitDatabase
     from synthesis.pipeline import synthesize
 
@@ -294,7 +313,7 @@ def run_pipeline(app, study_id: int, folder: Path, walks: dict[str, Path], seed:
     model = load_model(model_dir) if model_dir is not None else None
     personalized, report = synthesize(out["noisy capture"], GaitDatabase.open(motions_dir), model,
                                       output=out["synthesized BVH"])
-    avatar = default_avatar({"gender": "female", "height": newcomer.meta["walker"]["height_m"]})
+    avatar = attributes_avatar({"gender": "female", "height": newcomer.meta["walker"]["height_m"], "body": body})
     render_clip(personalized, avatar, out["synthesized video"])
     render_pair(newcomer, personalized, avatar, out["comparison video"])
     out["synthesis report"].write_text(json.dumps({"model": synthesized_with, **report}, indent=2, default=str))
@@ -324,8 +343,9 @@ def _synthesized_with(report_path: Path) -> str | None:
 
 
 def run_demo(folder: Path, *, participants: int = 10, simulate_answers: bool = False, serve: bool = True,
-             motions: Path | None = None, port: int = 5000, seed: int = 0) -> DemoResult:
-    """The whole demo (see the module docstring); returns where everything is."""
+             motions: Path | None = None, port: int = 5000, seed: int = 0, body: str | None = None) -> DemoResult:
+    """The whole demo (see the module docstring); returns where everything is. ``body``: the avatars'
+    figure (None: a MakeHuman body where its data is installed, else the capsule)."""
     from .app import create_app
 
     if participants < 4 or participants % 2:
@@ -351,7 +371,8 @@ def run_demo(folder: Path, *, participants: int = 10, simulate_answers: bool = F
         click.echo(f"filmed walk of {first} (captured from video): {walks[first]}")
     app = create_app({"INSTANCE_PATH": str(folder / "instance"), "RESUME_JOBS": False})
     click.echo(f"demo folder: {folder}")
-    study_id = prepare_study(app, walks, genders, heights)
+    body = demo_body(body)
+    study_id = prepare_study(app, walks, genders, heights, body)
     walks = captured_walks(app, study_id, walks)
     render_stimuli(app, study_id)
     password = ensure_admin(app)
@@ -366,7 +387,7 @@ def run_demo(folder: Path, *, participants: int = 10, simulate_answers: bool = F
         saved = answer_as_simulated(app, result.links, gaits, seed)
         click.echo(f"simulated participants saved {saved} answers through the participant API "
                    f"({time.perf_counter() - started:.1f} s)")
-        result.outputs = run_pipeline(app, study_id, folder, walks, seed)
+        result.outputs = run_pipeline(app, study_id, folder, walks, seed, body)
         result.links = invitation_links(app, study_id, base_url)
     if result.links:
         click.echo("participant links (each works for one participant):")
@@ -394,11 +415,13 @@ def run_demo(folder: Path, *, participants: int = 10, simulate_answers: bool = F
               help="Build the study from the real recordings in this folder instead.")
 @click.option("--port", type=int, default=5000, show_default=True)
 @click.option("--seed", type=int, default=0, show_default=True)
+@click.option("--body", type=click.Choice(["capsule", "makehuman"]), default=None,
+              help="The avatars' figure (default: MakeHuman bodies where MakeHuman's data is installed).")
 def demo_command(folder: Path, participants: int, simulate_answers: bool, no_serve: bool, motions: Path | None,
-                 port: int, seed: int) -> None:
+                 port: int, seed: int, body: str | None) -> None:
     """A study of procedural walkers: stimuli, admin account, participant links, and the server."""
     run_demo(folder, participants=participants, simulate_answers=simulate_answers, serve=not no_serve,
-             motions=motions, port=port, seed=seed)
+             motions=motions, port=port, seed=seed, body=body)
 
 
 commands = [demo_command]

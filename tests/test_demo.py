@@ -36,6 +36,7 @@ def test_demo_runs_the_pipeline_and_reuses_it(tmp_path):
     first = run_demo(tmp_path)
     assert first.returncode == 0, first.stderr[-2000:]
     assert "password" in first.stdout and "(shown once)" in first.stdout
+    assert "avatars: MakeHuman bodies" in first.stdout   # make setup installs MakeHuman's data
     paths = reported_paths(first.stdout)
     for name in ("report", "pair video", "model card", "synthesized BVH", "synthesized video", "gaitweb"):
         assert name in paths, f"demo did not report {name}: {first.stdout}"

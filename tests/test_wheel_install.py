@@ -80,3 +80,5 @@ def test_installed_demo_runs_end_to_end(installed):
     # seed 0's four simulated answers are all "dissimilar": no model, and the demo says so and goes on
     assert "model: not trained (every labelled pair is dissimilar)" in out.stdout, out.stdout[-3000:]
     assert list(demo.rglob("newcomer_personalized.bvh")), "the installed demo synthesized no gait"
+    # MakeHuman's data is not part of the package: without it the demo says so and draws capsule figures
+    assert "avatars: capsule figures (a MakeHuman body needs MakeHuman's data" in out.stdout, out.stdout[-3000:]
