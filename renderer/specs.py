@@ -8,6 +8,7 @@ import only downwards, so none imports another.
 
 from __future__ import annotations
 
+import getpass
 import tempfile
 from dataclasses import asdict
 from pathlib import Path
@@ -17,7 +18,7 @@ from .cache import content_key
 from .gltf import load_glb
 from .makehuman import ANNY_REQUIREMENT, write_makehuman_glb
 
-BODY_CACHE = Path(tempfile.gettempdir()) / "gaitweb-bodies"
+BODY_CACHE = Path(tempfile.gettempdir()) / f"gaitweb-bodies-{getpass.getuser()}"  # one per user: files are 0600
 
 
 def spec_values(spec: str, items: str) -> dict[str, str]:

@@ -177,6 +177,21 @@ def test_cli_writes_a_body_from_capture_attributes_and_refuses_bad_values(tmp_pa
         assert not (tmp_path / "bad.glb").exists()
 
 
+def test_missing_data_is_one_clear_line_and_the_demo_says_it_draws_capsules(tmp_path, monkeypatch, capsys, data):
+    from renderer import makehuman
+    from study.demo import demo_body
+
+    monkeypatch.setattr(makehuman, "INSTALLED_DATA", tmp_path / "nowhere")
+    monkeypatch.setenv("GAITWEB_MAKEHUMAN_DATA", str(tmp_path / "nothing here"))
+    monkeypatch.setattr(makehuman.importlib.util, "find_spec", lambda name: None)
+    with pytest.raises(AvatarError, match="run `make setup`"):
+        makehuman_body(_attributes())
+    assert demo_body(None) == "capsule" and demo_body("makehuman") == "makehuman"
+    assert "avatars: capsule figures (a MakeHuman body needs MakeHuman's data" in capsys.readouterr().out
+    monkeypatch.setenv("GAITWEB_MAKEHUMAN_DATA", str(data))   # the variable names another folder
+    assert makehuman_data() == data and demo_body(None) == "makehuman"
+
+
 def test_data_is_unpacked_from_the_wheel_whole_or_not_at_all(tmp_path, data):
     wheel = tmp_path / "anny-0.6.2-py3-none-any.whl"
     kept = [*DATA_FILES, "targets/macrodetails/universal-female-young-averagemuscle-averageweight.target.gz",
