@@ -46,6 +46,8 @@ MEAN_HEIGHT_M = {"female": 1.63, "male": 1.77, "neutral": 1.70}
 REGIONS = ("hair", "skin", "top", "bottom", "shoes")  # palette order: neighbours on the body are neighbours here
 PALETTE_BLOCK = 32            # texels per palette colour (a block, so mipmaps keep it pure)
 MAX_INFLUENCES = 4            # joints per vertex in glTF's JOINTS_0/WEIGHTS_0
+HAIR_BEHIND_EYES_DM, HAIR_ABOVE_EYES_DM = 0.3, 0.35   # long hair kept behind the eyes or above the brow,
+HAIR_BELOW_CROWN_DM = 0.4                              # and below the crown
 
 # glb joint name of each rig bone: canonical where the bone is the canonical joint, else a name no alias takes
 JOINT_NAMES = {
@@ -168,21 +170,26 @@ def macro_weights(shape: BodyShape) -> dict[str, float]:
     return out
 
 
+MESH_GROUPS = ("body", "helper-hair")   # the skin, and the shell MakeHuman fits long hair to
+
+
 @lru_cache(maxsize=4)
-def _base_mesh(folder: Path) -> tuple[np.ndarray, np.ndarray, dict[str, np.ndarray]]:
-    """(every vertex (V, 3) in decimetres, the body's triangles (T, 3), vertex groups by name)."""
-    vertices, faces, group = [], [], ""
+def _base_mesh(folder: Path) -> tuple[np.ndarray, dict[str, np.ndarray], dict[str, np.ndarray]]:
+    """(every vertex (V, 3) in decimetres, the triangles (T, 3) of each of ``MESH_GROUPS``, vertex groups)."""
+    vertices, group = [], ""
+    faces: dict[str, list] = {name: [] for name in MESH_GROUPS}
     for line in (folder / "3dobjs" / "base.obj").read_text().splitlines():
         if line.startswith("v "):
             vertices.append(line.split()[1:4])
         elif line.startswith("g "):
             group = line[2:].strip()
-        elif line.startswith("f ") and group == "body":
+        elif line.startswith("f ") and group in faces:
             corners = [int(c.split("/")[0]) - 1 for c in line.split()[1:]]
-            faces += [[corners[0], corners[k], corners[k + 1]] for k in range(1, len(corners) - 1)]
+            faces[group] += [[corners[0], corners[k], corners[k + 1]] for k in range(1, len(corners) - 1)]
     ranges = json.loads((folder / "mesh_metadata" / "basemesh_vertex_groups.json").read_text())
     groups = {name: np.concatenate([np.arange(a, b + 1) for a, b in spans]) for name, spans in ranges.items()}
-    return np.array(vertices, dtype=np.float64), np.array(faces, dtype=np.int64), groups
+    return (np.array(vertices, dtype=np.float64), {k: np.array(v, dtype=np.int64) for k, v in faces.items()},
+            groups)
 
 
 @lru_cache(maxsize=256)
@@ -280,11 +287,27 @@ class Body:
     joint_names: list[str]
 
 
+def _hair_shell(faces: np.ndarray, vertices: np.ndarray, groups: dict[str, np.ndarray]) -> np.ndarray:
+    """The triangles of MakeHuman's long-hair shell that hang behind the head: those lying wholly behind the
+    eyes or above the brow (MakeHuman's shell also hangs in front of the face, as fringe and strands), and
+    below the crown, which is painted (so the hair adds nothing to the body's height); chosen on the base
+    mesh, so every body has the same triangles."""
+    eyes = vertices[np.concatenate([groups["joint-l-eye"], groups["joint-r-eye"]])].mean(axis=0)
+    crown = vertices[groups["body"], 1].max() - HAIR_BELOW_CROWN_DM
+    corner = vertices[faces]                                                 # (T, 3 corners, xyz), decimetres
+    free = (corner[..., 2] < eyes[2] - HAIR_BEHIND_EYES_DM) | (corner[..., 1] > eyes[1] + HAIR_ABOVE_EYES_DM)
+    return faces[(free & (corner[..., 1] < crown)).all(axis=1)]
+
+
 def makehuman_body(attributes: AvatarAttributes) -> Body:
-    """The participant's body: shaped by gender, age, build and height, rigged, scaled to the height."""
+    """The participant's body: shaped by gender, age, build and height, rigged, scaled to the height (of the
+    skin); hair painted on the skull, with MakeHuman's hair shell for long hair, none for ``hair_style=none``."""
     folder = makehuman_data()
-    _, faces, groups = _base_mesh(folder)
+    base, mesh, groups = _base_mesh(folder)
+    style = attributes.resolved_hair_style
     everything = shaped_vertices(BodyShape.of(attributes), folder)
+    hair = _hair_shell(mesh["helper-hair"], base, groups) if style == "long" else np.empty((0, 3), int)
+    faces = np.vstack([mesh["body"], hair])
     rig = _rig(folder, everything, groups)
     used = np.unique(faces)
     weights = _skin(folder, rig, len(everything))[used]
@@ -292,7 +315,8 @@ def makehuman_body(attributes: AvatarAttributes) -> Body:
         raise AvatarError(f"MakeHuman data in {folder}: {int(np.sum(weights.sum(axis=1) <= 0))} body vertices "
                           "have no skin weight")
     vertices = everything[used]
-    floor, top = vertices[:, 1].min(), vertices[:, 1].max()
+    skin = everything[np.unique(mesh["body"])]
+    floor, top = skin[:, 1].min(), skin[:, 1].max()
     scale = attributes.height / (top - floor)
     vertices = (vertices - [0.0, floor, 0.0]) * scale
     heads = (rig.heads - [0.0, floor, 0.0]) * scale
@@ -303,7 +327,12 @@ def makehuman_body(attributes: AvatarAttributes) -> Body:
     remap = np.full(len(everything), -1)
     remap[used] = np.arange(len(used))
     names = [JOINT_NAMES.get(n, f"mh_{n}") for n in rig.names]
-    return Body(vertices, remap[faces], strongest, kept, _regions(rig, weights, vertices), rig, names)
+    regions = _regions(rig, weights, vertices)
+    if style == "long":
+        regions[remap[np.unique(hair)]] = REGIONS.index("hair")
+    elif style == "none":
+        regions[regions == REGIONS.index("hair")] = REGIONS.index("skin")
+    return Body(vertices, remap[faces], strongest, kept, regions, rig, names)
 
 
 def write_makehuman_glb(attributes: AvatarAttributes, path: str | Path) -> Body:

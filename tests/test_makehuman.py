@@ -80,8 +80,12 @@ def test_body_takes_the_height_and_the_build_gender_and_age_shape_it():
     assert waist_depth(heavy) > 1.1 * waist_depth(slim)   # 0.129 against 0.113 of the height
     assert np.abs(older.vertices - slim.vertices).max() > 0.01      # age moves the mesh by centimetres
     child = makehuman_body(_attributes(height=1.30, gender="female", age=9))
-    head = child.vertices[child.regions == REGIONS.index("hair"), 1].min()
-    assert (1.30 - head) / 1.30 > 1.2 * (1.58 - slim.vertices[slim.regions == REGIONS.index("hair"), 1].min()) / 1.58
+
+    def head_share(body) -> float:   # of the height, above the head joint
+        h = body.vertices[:, 1].max()
+        return float((h - body.rig.heads[body.rig.names.index("Head"), 1]) / h)
+
+    assert head_share(child) > 1.15 * head_share(slim)   # a child's head is a larger part of the body
     with pytest.raises(AvatarError, match="age=130"):
         _attributes(age=130)
 
@@ -148,6 +152,20 @@ def test_makehuman_spec_renders_the_top_above_the_trousers(tmp_path, monkeypatch
     assert red.sum(axis=(1, 2)).min() > 10 and blue.sum(axis=(1, 2)).min() > 10
     rows = np.arange(frames.shape[1])[None, :, None]
     assert (np.where(red, rows, 0).sum() / red.sum()) < (np.where(blue, rows, 0).sum() / blue.sum())
+
+
+def test_hair_styles_long_short_and_none():
+    long, short, bald = (makehuman_body(_attributes(gender="female", hair_style=s)) for s in ("long", "short", "none"))
+    hair = REGIONS.index("hair")
+    assert (bald.regions == hair).sum() == 0 and 0 < (short.regions == hair).sum() < (long.regions == hair).sum()
+    for body in (long, short):   # the face stays free: hair below the brow lies well behind the nose
+        h = body.vertices[:, 1].max()
+        head = body.vertices[:, 1] > h - 0.25
+        nose = body.vertices[head & (body.regions == REGIONS.index("skin")), 2].max()
+        below_brow = (body.regions == hair) & (body.vertices[:, 1] < h - 0.1)
+        assert body.vertices[below_brow, 2].max() < nose - 0.05   # 0.095 against 0.165 m (the whole shell: 0.179)
+    assert long.vertices[:, 1].max() == pytest.approx(short.vertices[:, 1].max())  # hair adds no height
+    assert long.vertices[long.regions == hair, 1].min() < short.vertices[short.regions == hair, 1].min() - 0.1
 
 
 def test_spec_errors_name_the_field():
