@@ -101,7 +101,7 @@ def study_command(manifest_path, workers, scheduler, shard_spec, index_path) -> 
 def body_command(settings, attributes_path, output) -> None:
     """Write a participant's MakeHuman body (height, build, gender, age and colours: KEY=VALUE, e.g.
     height=1.68 gender=female age=45 top=#aa3322) as a rigged .glb that --avatar takes. Needs the MakeHuman
-    data of anny's wheel (`make body`)."""
+    data of anny's wheel (`make setup` installs it)."""
     from .avatar import AvatarAttributes, AvatarError
     from .makehuman import DEFAULT_AGE_YEARS, write_makehuman_glb
     from .specs import spec_values

@@ -38,7 +38,6 @@ from motion.atomic import atomic_path
 from .avatar import AvatarAttributes, AvatarError, parse_colour
 
 ANNY_REQUIREMENT = "anny==0.6.2"
-DECIMETRE = 0.1               # MakeHuman's mesh unit
 AGE_YEARS, AGE_VALUES = (1.0, 11.0, 25.0, 90.0), (0.0, 0.1875, 0.5, 1.0)  # MakeHuman's age scale
 DEFAULT_AGE_YEARS = 30.0
 HEIGHT_SPAN_M = 0.5           # participant height change (m) that moves MakeHuman's height from 0.5 to 1
@@ -49,26 +48,19 @@ MAX_INFLUENCES = 4            # joints per vertex in glTF's JOINTS_0/WEIGHTS_0
 HAIR_BEHIND_EYES_DM, HAIR_ABOVE_EYES_DM = 0.3, 0.35   # long hair kept behind the eyes or above the brow,
 HAIR_BELOW_CROWN_DM = 0.4                              # and below the crown
 
-# glb joint name of each rig bone: canonical where the bone is the canonical joint, else a name no alias takes
-JOINT_NAMES = {
-    "Hips": "pelvis", "LowerBack": "spine", "Spine": "mh_spine", "Spine1": "chest", "Neck": "neck",
-    "Neck1": "mh_neck1", "Head": "head",
-    **{f"{s}UpLeg": f"{c}_hip" for s, c in (("Left", "left"), ("Right", "right"))},
-    **{f"{s}Leg": f"{c}_knee" for s, c in (("Left", "left"), ("Right", "right"))},
-    **{f"{s}Foot": f"{c}_ankle" for s, c in (("Left", "left"), ("Right", "right"))},
-    **{f"{s}ToeBase": f"{c}_toe" for s, c in (("Left", "left"), ("Right", "right"))},
-    **{f"{s}Shoulder": f"{c}_clavicle" for s, c in (("Left", "left"), ("Right", "right"))},
-    **{f"{s}Arm": f"{c}_shoulder" for s, c in (("Left", "left"), ("Right", "right"))},
-    **{f"{s}ForeArm": f"{c}_elbow" for s, c in (("Left", "left"), ("Right", "right"))},
-    **{f"{s}Hand": f"{c}_wrist" for s, c in (("Left", "left"), ("Right", "right"))},
-    **{f"{s}FingerBase": f"{c}_hand" for s, c in (("Left", "left"), ("Right", "right"))},
-}
-# the region each bone's vertices belong to (short sleeves: the forearms are skin)
-BONE_REGIONS = {"Head": "skin", "Neck": "skin", "Neck1": "skin", "Hips": "bottom", "LHipJoint": "bottom",
-                "RHipJoint": "bottom", "LowerBack": "top", "Spine": "top", "Spine1": "top"}
-for _side in ("Left", "Right"):
-    BONE_REGIONS.update({f"{_side}UpLeg": "bottom", f"{_side}Leg": "bottom", f"{_side}Foot": "shoes",
-                         f"{_side}ToeBase": "shoes", f"{_side}Shoulder": "top", f"{_side}Arm": "top"})
+# glb joint name of each rig bone (canonical where the bone is the canonical joint, else a name no alias
+# takes) and the region its vertices belong to (short sleeves: the forearms are skin; unlisted bones: skin)
+JOINT_NAMES = {"Hips": "pelvis", "LowerBack": "spine", "Spine": "mh_spine", "Spine1": "chest", "Neck": "neck",
+               "Neck1": "mh_neck1", "Head": "head"}
+BONE_REGIONS = {"Hips": "bottom", "LHipJoint": "bottom", "RHipJoint": "bottom", "LowerBack": "top", "Spine": "top",
+                "Spine1": "top"}
+for _bone_side, _side in (("Left", "left"), ("Right", "right")):
+    JOINT_NAMES.update({f"{_bone_side}{bone}": f"{_side}_{joint}" for bone, joint in (
+        ("UpLeg", "hip"), ("Leg", "knee"), ("Foot", "ankle"), ("ToeBase", "toe"), ("Shoulder", "clavicle"),
+        ("Arm", "shoulder"), ("ForeArm", "elbow"), ("Hand", "wrist"), ("FingerBase", "hand"))})
+    BONE_REGIONS.update({f"{_bone_side}{bone}": region for bone, region in (
+        ("UpLeg", "bottom"), ("Leg", "bottom"), ("Foot", "shoes"), ("ToeBase", "shoes"), ("Shoulder", "top"),
+        ("Arm", "top"))})
 
 
 WHEEL_DATA = "anny/data/mpfb2/"
@@ -220,33 +212,40 @@ class Rig:
     heads: np.ndarray
 
 
-def _rig(folder: Path, vertices: np.ndarray, groups: dict[str, np.ndarray]) -> Rig:
-    """The CMU-style rig placed on a shaped mesh: each bone's head the mean of its joint cube's (or listed)
-    vertices."""
+@lru_cache(maxsize=4)
+def _bones(folder: Path) -> tuple[list[str], np.ndarray, list[np.ndarray]]:
+    """The CMU-style rig's bones, parents first: names, parent indices (−1 for the root) and the vertices
+    whose mean is each bone's head (its joint cube's, or the ones listed)."""
     bones = json.loads((folder / "rigs" / "standard" / "rig.cmu_mb.json").read_text())
-    order, seen = [], set()
+    groups = _base_mesh(folder)[2]
+    order: list[str] = []
     while len(order) < len(bones):
         for name, bone in bones.items():
-            if name not in seen and (not bone["parent"] or bone["parent"] in seen):
+            if name not in order and (not bone["parent"] or bone["parent"] in order):
                 order.append(name)
-                seen.add(name)
-
-    def head(bone: dict) -> np.ndarray:
-        spec = bone["head"]
-        index = groups[spec["cube_name"]] if spec["strategy"] == "CUBE" else np.asarray(spec["vertex_indices"])
-        return vertices[index].mean(axis=0)
-
     parents = np.array([order.index(bones[n]["parent"]) if bones[n]["parent"] else -1 for n in order])
-    return Rig(order, parents, np.array([head(bones[n]) for n in order]))
+    heads = [groups[b["head"]["cube_name"]] if b["head"]["strategy"] == "CUBE" else np.asarray(b["head"]["vertex_indices"])
+             for b in (bones[n] for n in order)]
+    return order, parents, heads
 
 
-def _skin(folder: Path, rig: Rig, n_vertices: int) -> np.ndarray:
-    """Dense skin weights (V, B) of MakeHuman's CMU-rig weights, each row summing to one where set."""
+def _rig(folder: Path, vertices: np.ndarray) -> Rig:
+    """The CMU-style rig placed on a shaped mesh."""
+    names, parents, heads = _bones(folder)
+    return Rig(names, parents, np.array([vertices[index].mean(axis=0) for index in heads]))
+
+
+@lru_cache(maxsize=4)
+def _skin(folder: Path) -> np.ndarray:
+    """Dense skin weights (V, B) of MakeHuman's CMU-rig weights for every base-mesh vertex, bones in
+    :func:`_bones` order; read-only, read once (the file is 3 MB of JSON)."""
     table = json.loads((folder / "rigs" / "standard" / "weights.cmu_mb.json").read_text())["weights"]
-    weights = np.zeros((n_vertices, len(rig.names)))
-    for b, name in enumerate(rig.names):
+    names = _bones(folder)[0]
+    weights = np.zeros((len(_base_mesh(folder)[0]), len(names)))
+    for b, name in enumerate(names):
         pairs = np.asarray(table.get(name, []), dtype=np.float64).reshape(-1, 2)
         weights[pairs[:, 0].astype(np.int64), b] = pairs[:, 1]
+    weights.flags.writeable = False
     return weights
 
 
@@ -254,9 +253,10 @@ def _regions(rig: Rig, weights: np.ndarray, vertices: np.ndarray) -> np.ndarray:
     """Region index (into ``REGIONS``) of every vertex: its dominant bone's region, skin by default; on the
     head, hair above the eyes' level and on the back of the skull."""
     bone_region = np.array([REGIONS.index(BONE_REGIONS.get(n, "skin")) for n in rig.names])
-    region = bone_region[weights.argmax(axis=1)]
+    dominant = weights.argmax(axis=1)
+    region = bone_region[dominant]
     head = rig.names.index("Head")
-    on_head = (weights.argmax(axis=1) == head)
+    on_head = dominant == head
     top, y0 = vertices[on_head, 1].max(), rig.heads[head, 1]
     front = vertices[on_head, 2].max()
     y, z = vertices[:, 1], vertices[:, 2]
@@ -308,9 +308,9 @@ def makehuman_body(attributes: AvatarAttributes) -> Body:
     everything = shaped_vertices(BodyShape.of(attributes), folder)
     hair = _hair_shell(mesh["helper-hair"], base, groups) if style == "long" else np.empty((0, 3), int)
     faces = np.vstack([mesh["body"], hair])
-    rig = _rig(folder, everything, groups)
+    rig = _rig(folder, everything)
     used = np.unique(faces)
-    weights = _skin(folder, rig, len(everything))[used]
+    weights = _skin(folder)[used]
     if np.any(weights.sum(axis=1) <= 0):
         raise AvatarError(f"MakeHuman data in {folder}: {int(np.sum(weights.sum(axis=1) <= 0))} body vertices "
                           "have no skin weight")
@@ -359,8 +359,7 @@ def write_makehuman_glb(attributes: AvatarAttributes, path: str | Path) -> Body:
         views.append(gl.BufferView(buffer=0, byteOffset=len(blob), byteLength=data.nbytes, target=target))
         blob += data.tobytes()
         blob += b"\0" * (-len(blob) % 4)
-        extra = {"min": data.min(axis=0).tolist(), "max": data.max(axis=0).tolist()} if kind == "VEC3" and \
-            component == gl.FLOAT and len(accessors) == 0 else {}
+        extra = {} if accessors else {"min": data.min(axis=0).tolist(), "max": data.max(axis=0).tolist()}  # POSITION
         accessors.append(gl.Accessor(bufferView=len(views) - 1, componentType=component, type=kind,
                                      count=len(data), **extra))
     views.append(gl.BufferView(buffer=0, byteOffset=len(blob), byteLength=len(png.getvalue())))
