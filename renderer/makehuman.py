@@ -33,7 +33,7 @@ from pathlib import Path, PurePosixPath
 import numpy as np
 from PIL import Image
 
-from motion.atomic import atomic_path
+from motion.atomic import atomic_path, file_sha256
 
 from .avatar import AvatarAttributes, AvatarError, parse_colour
 
@@ -68,6 +68,12 @@ DATA_FILES = ("LICENSE.md", "3dobjs/base.obj", "mesh_metadata/basemesh_vertex_gr
               "rigs/standard/rig.cmu_mb.json", "rigs/standard/weights.cmu_mb.json")
 DATA_FOLDERS = ("targets/macrodetails", "targets/macrodetails/height")   # the macro targets this module mixes
 INSTALLED_DATA = Path(sys.prefix) / "share" / "gaitweb" / "makehuman"
+
+
+@lru_cache(maxsize=1)
+def builder_version() -> str:
+    """sha256 of this module's source, for caches of its bodies: a body another version made is not reused."""
+    return file_sha256(__file__)
 
 
 def makehuman_data() -> Path:

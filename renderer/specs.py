@@ -16,7 +16,7 @@ from pathlib import Path
 from .avatar import Avatar, AvatarAttributes, AvatarError, default_avatar
 from .cache import content_key
 from .gltf import load_glb
-from .makehuman import ANNY_REQUIREMENT, write_makehuman_glb
+from .makehuman import ANNY_REQUIREMENT, builder_version, write_makehuman_glb
 
 BODY_CACHE = Path(tempfile.gettempdir()) / f"gaitweb-bodies-{getpass.getuser()}"  # one per user: files are 0600
 
@@ -34,9 +34,10 @@ def spec_values(spec: str, items: str) -> dict[str, str]:
 
 def makehuman_avatar(attributes: AvatarAttributes, cache: Path | None = None) -> Avatar:
     """The participant's MakeHuman body as a rigged avatar, its .glb made once per set of attributes and
-    kept in ``cache`` (default ``BODY_CACHE``)."""
+    kept in ``cache`` (default ``BODY_CACHE``), keyed by the attributes, the data and the builder's code."""
     cache = cache or BODY_CACHE
-    path = cache / f"{content_key('makehuman-body', data=ANNY_REQUIREMENT, **asdict(attributes))}.glb"
+    key = content_key("makehuman-body", data=ANNY_REQUIREMENT, builder=builder_version(), **asdict(attributes))
+    path = cache / f"{key}.glb"
     if not path.is_file():
         cache.mkdir(parents=True, exist_ok=True)
         write_makehuman_glb(attributes, path)
